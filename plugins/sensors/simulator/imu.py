@@ -51,6 +51,9 @@ Datasheet figures (TDK InvenSense ICM-20948 datasheet DS-000189, rev. 1.3)
   transcribed in public drivers (*secondary*). The default 23.9 Hz mimics ``GYRO_DLPFCFG = 4`` and
   ``ACCEL_DLPFCFG = 4`` (with ``FCHOICE = 1``), the largest setting below the 25 Hz Nyquist of a 50 Hz
   output.
+* The tables (sensitivities, DLPF bandwidths) and the counts ↔ SI conversions live in
+  :mod:`hipkin_plugins.sensors.icm20948_device`, the one description of the chip that the I2C driver
+  and the register-level emulator use as well.
 * Bias *random walk* is not specified by the datasheet (it gives only temperature coefficients:
   ±0.05 dps/°C gyro, ±0.80 mg/°C accel); the defaults here are *assumed*, of a size typical of
   consumer MEMS parts.
@@ -71,20 +74,21 @@ from hipkin_core.conventions import AXES, IMU_CHANNELS, SEGMENTS, SENSOR_KINDS
 from hipkin_core.errors import ValidationError
 from hipkin_core.rotations import rotation_from_rotvec
 
+from ..icm20948_device import (
+    ACCEL_DLPF_3DB_HZ,
+    ACCEL_SENSITIVITY_LSB_PER_G,
+    DEFAULT_DLPF_CFG,
+    GYRO_DLPF_3DB_HZ,
+    GYRO_SENSITIVITY_LSB_PER_DPS,
+    STANDARD_GRAVITY,
+    accel_lsb_g,
+    accel_si_to_counts,
+    digitise,
+    gyro_lsb_dps,
+    gyro_si_to_counts,
+)
 from .motion import GRAVITY, SegmentMotion
 
-#: Standard gravity, the "g" of the chip's LSB/g scale factors (m/s²).
-STANDARD_GRAVITY = 9.80665
-
-ACCEL_SENSITIVITY_LSB_PER_G: dict[int, float] = {2: 16384.0, 4: 8192.0, 8: 4096.0, 16: 2048.0}
-GYRO_SENSITIVITY_LSB_PER_DPS: dict[int, float] = {250: 131.0, 500: 65.5, 1000: 32.8, 2000: 16.4}
-
-#: 3 dB bandwidths (Hz) of the gyro DLPF by ``GYRO_DLPFCFG`` (datasheet register table).
-GYRO_DLPF_3DB_HZ: dict[int, float] = {0: 196.6, 1: 151.8, 2: 119.5, 3: 51.2, 4: 23.9, 5: 11.6, 6: 5.7, 7: 361.4}
-#: 3 dB bandwidths (Hz) of the accel DLPF by ``ACCEL_DLPFCFG`` (0 and 1 are both 246 Hz).
-ACCEL_DLPF_3DB_HZ: dict[int, float] = {0: 246.0, 1: 246.0, 2: 111.4, 3: 50.4, 4: 23.9, 5: 11.5, 6: 5.7, 7: 473.0}
-
-_INT16_MIN, _INT16_MAX = -32768, 32767
 _STENCIL_POINTS = 9
 
 
@@ -330,8 +334,12 @@ class Icm20948Model(BaseModel):
     accel_bias_mg: float = Field(default=50.0, ge=0, description="bound of the uniform turn-on bias, mg")
     gyro_bias_walk_dps_per_rts: float = Field(default=0.005, ge=0, description="bias random walk, dps/√s")
     accel_bias_walk_mg_per_rts: float = Field(default=0.05, ge=0, description="bias random walk, mg/√s")
-    gyro_dlpf_hz: float | None = Field(default=GYRO_DLPF_3DB_HZ[4], gt=0, description="3 dB bandwidth; None = off")
-    accel_dlpf_hz: float | None = Field(default=ACCEL_DLPF_3DB_HZ[4], gt=0, description="3 dB bandwidth; None = off")
+    gyro_dlpf_hz: float | None = Field(
+        default=GYRO_DLPF_3DB_HZ[DEFAULT_DLPF_CFG], gt=0, description="3 dB bandwidth; None = off"
+    )
+    accel_dlpf_hz: float | None = Field(
+        default=ACCEL_DLPF_3DB_HZ[DEFAULT_DLPF_CFG], gt=0, description="3 dB bandwidth; None = off"
+    )
     dlpf_order: int = Field(default=2, ge=1, le=8)
     clip: bool = True
     quantize: bool = True
@@ -388,6 +396,24 @@ class Icm20948Model(BaseModel):
     def placement_ranges(self) -> dict[str, float]:
         """``accel_range_g`` and ``gyro_range_dps`` for a :class:`~hipkin_core.containers.SensorPlacement`."""
         return {"accel_range_g": float(self.accel_range_g), "gyro_range_dps": float(self.gyro_range_dps)}
+
+    def to_counts(self, accel: np.ndarray, gyro: np.ndarray) -> np.ndarray:
+        """The chip's int16 data-register counts (N, 6: accel x, y, z, gyro x, y, z) behind quantised
+        output of :meth:`apply` (accel in m/s², gyro in rad/s), recovered exactly; raises when the
+        values are not on this device's LSB grid (``quantize=False`` or another full scale). These are
+        what the register-level emulator serves."""
+        accel = np.asarray(accel, dtype=float)
+        gyro = np.asarray(gyro, dtype=float)
+        if accel.ndim != 2 or accel.shape[1] != 3 or gyro.shape != accel.shape:
+            raise ValidationError(
+                f"Icm20948Model.to_counts: expected accel and gyro of the same shape (N, 3), found {accel.shape} "
+                f"and {gyro.shape}"
+            )
+        try:
+            counts = [accel_si_to_counts(accel, self.accel_range_g), gyro_si_to_counts(gyro, self.gyro_range_dps)]
+        except ValueError as error:
+            raise ValidationError(f"Icm20948Model.to_counts: {error}") from None
+        return np.concatenate(counts, axis=1)
 
     # ------------------------------------------------------------------------------ signal chain
 
@@ -491,15 +517,6 @@ class Icm20948Model(BaseModel):
             out = out + noise
         return out
 
-    @staticmethod
-    def _digitise(values: np.ndarray, full_scale: float, lsb: float, clip: bool, quantize: bool) -> np.ndarray:
-        if clip:
-            values = np.clip(values, -full_scale, full_scale)
-        if quantize:
-            counts = np.clip(np.rint(values / lsb), _INT16_MIN, _INT16_MAX)
-            values = counts * lsb
-        return values
-
     def apply(
         self,
         accel: np.ndarray,
@@ -550,15 +567,19 @@ class Icm20948Model(BaseModel):
         )
 
         index = np.arange(0, accel.shape[0], factor)
-        accel_g = self._digitise(
-            accel_g[index], float(self.accel_range_g), 1.0 / self.accel_sensitivity_lsb_per_g, self.clip, self.quantize
+        accel_g = digitise(
+            accel_g[index],
+            float(self.accel_range_g),
+            accel_lsb_g(self.accel_range_g),
+            clip=self.clip,
+            quantize=self.quantize,
         )
-        gyro_dps = self._digitise(
+        gyro_dps = digitise(
             gyro_dps[index],
             float(self.gyro_range_dps),
-            1.0 / self.gyro_sensitivity_lsb_per_dps,
-            self.clip,
-            self.quantize,
+            gyro_lsb_dps(self.gyro_range_dps),
+            clip=self.clip,
+            quantize=self.quantize,
         )
         return accel_g * STANDARD_GRAVITY, np.radians(gyro_dps), index
 
