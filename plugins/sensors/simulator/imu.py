@@ -402,13 +402,7 @@ class Icm20948Model(BaseModel):
         output of :meth:`apply` (accel in m/s², gyro in rad/s), recovered exactly; raises when the
         values are not on this device's LSB grid (``quantize=False`` or another full scale). These are
         what the register-level emulator serves."""
-        accel = np.asarray(accel, dtype=float)
-        gyro = np.asarray(gyro, dtype=float)
-        if accel.ndim != 2 or accel.shape[1] != 3 or gyro.shape != accel.shape:
-            raise ValidationError(
-                f"Icm20948Model.to_counts: expected accel and gyro of the same shape (N, 3), found {accel.shape} "
-                f"and {gyro.shape}"
-            )
+        accel, gyro = _accel_gyro_pair("Icm20948Model.to_counts", accel, gyro)
         try:
             counts = [accel_si_to_counts(accel, self.accel_range_g), gyro_si_to_counts(gyro, self.gyro_range_dps)]
         except ValueError as error:
@@ -532,13 +526,7 @@ class Icm20948Model(BaseModel):
         ``rate_in_hz`` must be an integer multiple of ``rate_out_hz``. ``rng`` (a Generator or seed;
         None = seed 0) makes the draws; a given seed gives byte-identical output.
         """
-        accel = np.asarray(accel, dtype=float)
-        gyro = np.asarray(gyro, dtype=float)
-        if accel.ndim != 2 or accel.shape[1] != 3 or gyro.shape != accel.shape:
-            raise ValidationError(
-                f"Icm20948Model.apply: expected accel and gyro of the same shape (N, 3), found {accel.shape} "
-                f"and {gyro.shape}"
-            )
+        accel, gyro = _accel_gyro_pair("Icm20948Model.apply", accel, gyro)
         if accel.shape[0] == 0:
             raise ValidationError("Icm20948Model.apply: no samples")
         factor = decimation_factor(rate_in_hz, rate_out_hz)
@@ -582,6 +570,16 @@ class Icm20948Model(BaseModel):
             quantize=self.quantize,
         )
         return accel_g * STANDARD_GRAVITY, np.radians(gyro_dps), index
+
+
+def _accel_gyro_pair(owner: str, accel: np.ndarray, gyro: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    accel = np.asarray(accel, dtype=float)
+    gyro = np.asarray(gyro, dtype=float)
+    if accel.ndim != 2 or accel.shape[1] != 3 or gyro.shape != accel.shape:
+        raise ValidationError(
+            f"{owner}: expected accel and gyro of the same shape (N, 3), found {accel.shape} and {gyro.shape}"
+        )
+    return accel, gyro
 
 
 def _pick_range(name: str, value: object, table: Mapping[int, float]) -> int:
