@@ -132,7 +132,7 @@ def test_csv_layout(written):
 def test_sidecar_content(written):
     session, csv_path, json_path = written
     raw = json.loads(json_path.read_text())
-    assert raw["format"] == "hipkin-session" and raw["version"] == 1
+    assert raw["format"] == "hipkin-session" and raw["version"] == 2
     assert raw["rows"] == len(session.imu) and raw["complete"] is True
     assert len(raw["sha256"]) == 64
     assert raw["placements"]["left_thigh"]["accel_range_g"] == 16.0

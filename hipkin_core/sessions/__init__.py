@@ -16,9 +16,11 @@ CSV layout::
 Reading is strict: any malformed cell, column or count is a :class:`~hipkin_core.errors.ValidationError`
 naming the file, line and column, what was found and what was expected. The one exception is a
 truncated **last** line (no end of line: what a power cut or kill leaves), which is dropped with a
-:class:`UserWarning`; the row-count and sha256 checks are then relaxed (with the warning). A sidecar
-whose ``complete`` flag is false (a :class:`SessionWriter` that was never closed) is read with a
-warning and without those checks.
+:class:`UserWarning`; the whole-file row count and sha256 are then not checkable, but every block of
+rows whose checksum the sidecar records still is (a changed byte anywhere in them is an error). A
+sidecar whose ``complete`` flag is false (a :class:`SessionWriter` that was never closed) is read the
+same way, with a warning. A CSV without rows under a sidecar that promises rows is an error. Writers
+take a lock file (:mod:`hipkin_core.locks`) and never leave new metadata over old rows.
 
 A **dataset** is a folder of sessions plus ``manifest.json`` (:func:`write_dataset`,
 :func:`read_dataset`, :class:`Dataset`).
@@ -27,7 +29,8 @@ A **dataset** is a folder of sessions plus ``manifest.json`` (:func:`write_datas
 
 The package keeps one job per module (each imports only modules above it in this list)::
 
-    fileio       session path naming, atomic write + fsync, JSON bytes and strict JSON reading
+    fileio       session path naming, atomic write + fsync (temporary siblings swept), JSON, OS errors
+    blocks       the sha256 of every block of rows (complete rows stay verifiable in a cut file)
     schema       the pydantic sidecar and manifest models, format names, versions, column prefixes
     sidecar      sidecar content validation and read_sidecar
     cells        formatting and strict parsing of CSV cells and lines
@@ -38,7 +41,7 @@ The package keeps one job per module (each imports only modules above it in this
 """
 
 from hipkin_core.sessions.csv_session import read_session, write_session
-from hipkin_core.sessions.datasets import Dataset, read_dataset, read_manifest, write_dataset
+from hipkin_core.sessions.datasets import Dataset, dataset_target, read_dataset, read_manifest, write_dataset
 from hipkin_core.sessions.fileio import PathLike, session_paths
 from hipkin_core.sessions.opensim import (
     OPENSIM_COORDINATES,
@@ -90,6 +93,7 @@ __all__ = [
     "SESSION_VERSION",
     "SessionSidecar",
     "SessionWriter",
+    "dataset_target",
     "opensim_model",
     "read_dataset",
     "read_manifest",

@@ -13,6 +13,8 @@ import numpy as np
 
 from hipkin_core.containers import ImuRecording, JointAngles, Session
 from hipkin_core.errors import ValidationError
+from hipkin_core.locks import WriteLock
+from hipkin_core.sessions.blocks import BLOCK_ROWS, block_digests, line_ends, verify_blocks
 from hipkin_core.sessions.cells import (
     _annotation_column,
     _annotation_dtype,
@@ -22,7 +24,15 @@ from hipkin_core.sessions.cells import (
     _number,
     _parse_fields,
 )
-from hipkin_core.sessions.fileio import PathLike, _atomic_write, _check_new, _json_bytes, session_paths
+from hipkin_core.sessions.fileio import (
+    PathLike,
+    _atomic_write,
+    _check_new,
+    _fsync_dir,
+    _json_bytes,
+    os_error,
+    session_paths,
+)
 from hipkin_core.sessions.schema import (
     LABEL_PREFIX,
     TIME_COLUMN,
@@ -71,7 +81,7 @@ def _sidecar_for(session: Session) -> SessionSidecar:
     )
 
 
-def _session_text(session: Session, sidecar: SessionSidecar) -> str:
+def _session_lines(session: Session, sidecar: SessionSidecar) -> list[str]:
     lines = [_csv_line(sidecar.header())]
     imu = session.imu
     label_values = session.labels.values if session.labels is not None else np.zeros((len(imu), 0))
@@ -83,7 +93,7 @@ def _session_text(session: Session, sidecar: SessionSidecar) -> str:
         cells += [_format_float(v) for v in label_values[row]]
         cells += [_format_annotation(column[row], dtype, name) for name, dtype, column in ann]
         lines.append(",".join(cells) + "\n" if simple else _csv_line(cells))
-    return "".join(lines)
+    return lines
 
 
 def write_session(session: Session, path_stem: PathLike, *, overwrite: bool = False) -> tuple[Path, Path]:
@@ -99,13 +109,29 @@ def write_session(session: Session, path_stem: PathLike, *, overwrite: bool = Fa
     _check_new((csv_path, json_path), overwrite)
     sidecar = _sidecar_for(session)
     _validate_sidecar_content(sidecar, f"write_session({json_path})")
-    data = _session_text(session, sidecar).encode("utf-8")
+    lines = [line.encode("utf-8") for line in _session_lines(session, sidecar)]
+    data = b"".join(lines)
     sidecar = sidecar.model_copy(
-        update={"rows": len(session.imu), "sha256": hashlib.sha256(data).hexdigest(), "complete": True}
+        update={
+            "rows": len(session.imu),
+            "sha256": hashlib.sha256(data).hexdigest(),
+            "complete": True,
+            "block_rows": BLOCK_ROWS,
+            "block_sha256": tuple(block_digests(lines[1:], BLOCK_ROWS)),
+        }
     )
-    csv_path.parent.mkdir(parents=True, exist_ok=True)
-    _atomic_write(csv_path, data)
-    _atomic_write(json_path, _json_bytes(sidecar))
+    try:
+        csv_path.parent.mkdir(parents=True, exist_ok=True)
+        with WriteLock(csv_path, what="session"):
+            _check_new((csv_path, json_path), overwrite)
+            # The old sidecar goes first, so no moment pairs new metadata with old rows (or the reverse).
+            if json_path.exists():
+                json_path.unlink()
+                _fsync_dir(json_path.parent)
+            _atomic_write(csv_path, data)
+            _atomic_write(json_path, _json_bytes(sidecar))
+    except OSError as error:
+        raise os_error(csv_path, "write the session", error) from None
     return csv_path, json_path
 
 
@@ -120,7 +146,10 @@ class _CsvLines:
 
 
 def _split_lines(csv_path: Path) -> _CsvLines:
-    data = csv_path.read_bytes()
+    try:
+        data = csv_path.read_bytes()
+    except OSError as error:
+        raise os_error(csv_path, "read the session CSV", error) from None
     body = data.rstrip(b"\x00")  # a power cut can leave zero-filled blocks at the end of a file
     try:
         text = body.decode("utf-8")
@@ -159,6 +188,7 @@ def read_session(path: PathLike) -> Session:
 
     # The header line itself may be the truncated one (a recording killed before its first row).
     if not lines:
+        _refuse_lost_rows(sidecar, 0, csv_path, json_path)
         partial = split.truncated or ""
         if _csv_line(expected).rstrip("\n").startswith(partial):
             warnings.warn(
@@ -255,26 +285,56 @@ def read_session(path: PathLike) -> Session:
     for j, spec in enumerate(sidecar.annotations):
         annotations[spec.name] = _annotation_column(ann_cells[j], spec, csv_path, numeric + j, expected)
 
-    # Row count and checksum.
-    if not sidecar.complete:
-        notes.append(
-            f"{json_path}: the recording was not closed (complete: false; crash or kill?); "
-            f"row count and sha256 not checked, {len(rows)} rows read"
+    # Row count and checksums.
+    _check_counts(sidecar, split, len(rows), csv_path, json_path, notes)
+    if notes:
+        warnings.warn("; ".join(notes), UserWarning, stacklevel=2)
+    return _build_session(sidecar, csv_path, json_path, times, values, labels, annotations, len(rows))
+
+
+def _promised_rows(sidecar: SessionSidecar) -> int:
+    """Rows that the sidecar says the CSV holds at least."""
+    if sidecar.complete and sidecar.rows is not None:
+        return sidecar.rows
+    return len(sidecar.block_sha256) * (sidecar.block_rows or 0)
+
+
+def _refuse_lost_rows(sidecar: SessionSidecar, found: int, csv_path: Path, json_path: Path) -> None:
+    promised = _promised_rows(sidecar)
+    if found == 0 and promised > 0:
+        raise ValidationError(
+            f"{csv_path}: found no data rows, expected {promised} (recorded in {json_path}); the CSV is empty or "
+            f"was cut short (an interrupted copy?)"
         )
-    elif split.truncated is not None:
-        notes.append(
-            f"row count ({sidecar.rows}) and sha256 of {json_path.name} not checked because the CSV is "
-            f"truncated; {len(rows)} rows read"
+
+
+def _check_counts(
+    sidecar: SessionSidecar, split: _CsvLines, found: int, csv_path: Path, json_path: Path, notes: list[str]
+) -> None:
+    """The row count, the block checksums and the sha256 of the whole file (what applies to the case)."""
+    _refuse_lost_rows(sidecar, found, csv_path, json_path)
+    whole = sidecar.complete and split.truncated is None
+    if whole and sidecar.rows is not None and sidecar.rows != found:
+        raise ValidationError(
+            f"{csv_path}: found {found} data rows, expected {sidecar.rows} (row count in {json_path})"
         )
-        if sidecar.rows is not None and len(rows) > sidecar.rows:
-            raise ValidationError(
-                f"{csv_path}: {len(rows)} complete rows, more than the {sidecar.rows} that {json_path} records"
-            )
-    else:
-        if sidecar.rows is not None and sidecar.rows != len(rows):
-            raise ValidationError(
-                f"{csv_path}: found {len(rows)} data rows, expected {sidecar.rows} (row count in {json_path})"
-            )
+    if sidecar.complete and sidecar.rows is not None and found > sidecar.rows:
+        raise ValidationError(
+            f"{csv_path}: {found} complete rows, more than the {sidecar.rows} that {json_path} records"
+        )
+    check = None
+    if sidecar.block_rows is not None and sidecar.block_sha256:
+        check = verify_blocks(
+            split.data,
+            line_ends(split.data),
+            found,
+            sidecar.block_rows,
+            sidecar.block_sha256,
+            total_rows=sidecar.rows if sidecar.complete else None,
+            csv_path=csv_path,
+            json_path=json_path,
+        )
+    if whole:
         if sidecar.sha256 is not None:
             digest = hashlib.sha256(split.data).hexdigest()
             if digest != sidecar.sha256:
@@ -282,9 +342,25 @@ def read_session(path: PathLike) -> Session:
                     f"{csv_path}: sha256 {digest} does not match {sidecar.sha256} recorded in "
                     f"{json_path}; the CSV changed after it was written"
                 )
-    if notes:
-        warnings.warn("; ".join(notes), UserWarning, stacklevel=2)
-    return _build_session(sidecar, csv_path, json_path, times, values, labels, annotations, len(rows))
+        return
+    verified = check.verified_rows if check is not None else 0
+    if verified < found:
+        unprotected = f"rows {verified + 1}-{found} (lines {verified + 2}-{found + 1}) have no checksum yet"
+        covered = f"; rows 1-{verified} match their block checksums" if verified else ""
+    else:
+        unprotected, covered = f"all {found} rows match their block checksums", ""
+    missing = f"; {check.missing_rows} checksummed rows are missing" if check is not None and check.missing_rows else ""
+    if not sidecar.complete:
+        notes.append(
+            f"{json_path}: the recording was not closed (complete: false; crash or kill?); {found} rows read, "
+            f"{unprotected}{covered}{missing}"
+        )
+    else:
+        promised = f"row count ({sidecar.rows}) and " if sidecar.rows is not None else ""
+        notes.append(
+            f"{promised}sha256 of {json_path.name} not checked because the CSV is truncated; {found} rows read, "
+            f"{unprotected}{covered}{missing}"
+        )
 
 
 def _check_header(

@@ -7,6 +7,7 @@ import hashlib
 import re
 import warnings
 from collections.abc import Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import overload
 
@@ -14,6 +15,7 @@ import pydantic
 
 from hipkin_core.containers import Session
 from hipkin_core.errors import ValidationError
+from hipkin_core.locks import WriteLock
 from hipkin_core.sessions.csv_session import read_session, write_session
 from hipkin_core.sessions.fileio import (
     PathLike,
@@ -22,6 +24,7 @@ from hipkin_core.sessions.fileio import (
     _json_bytes,
     _pydantic_message,
     _read_json_object,
+    os_error,
     session_paths,
 )
 from hipkin_core.sessions.schema import DATASET_FORMAT, DATASET_VERSION, MANIFEST_NAME, DatasetManifest, ManifestEntry
@@ -106,9 +109,46 @@ def _safe_stem(session_id: str) -> str:
     return stem
 
 
-def write_dataset(sessions: Iterable[Session], folder: PathLike, *, overwrite: bool = False) -> Path:
+def _dataset_files(folder: Path) -> list[str]:
+    try:
+        return sorted(p.name for p in folder.iterdir() if p.name == MANIFEST_NAME or p.suffix in (".csv", ".json"))
+    except OSError:
+        return []
+
+
+@contextmanager
+def dataset_target(folder: PathLike, *, overwrite: bool = False, option: str = "overwrite=True") -> Iterator[Path]:
+    """Check that ``folder`` may receive a dataset and hold its lock (``manifest.json.lock``) for the block.
+
+    Call it before the work that produces the sessions (a simulation, a conversion), so that a folder
+    that already holds a dataset (or session files) is refused before anything is computed, naming
+    ``option`` (the caller's own flag, e.g. ``--overwrite``), and a second writer of the same folder is
+    refused while the first runs. :func:`write_dataset` inside the block takes the same lock."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise ValidationError(f"{folder}: exists and is not a folder; a dataset is a folder")
+    existing = _dataset_files(folder) if folder.is_dir() else []
+    if existing and not overwrite:
+        shown = ", ".join(existing[:3]) + (", ..." if len(existing) > 3 else "")
+        raise ValidationError(f"{folder}: already holds dataset files ({shown}); pass {option} to replace them")
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise os_error(folder, "create the dataset folder", error) from None
+    with WriteLock(folder / MANIFEST_NAME, what="dataset", reentrant=True):
+        yield folder
+
+
+def write_dataset(
+    sessions: Iterable[Session], folder: PathLike, *, overwrite: bool = False, option: str = "overwrite=True"
+) -> Path:
     """Write sessions into ``folder`` (one CSV + sidecar each, named after the session id) and a
-    ``manifest.json``; returns the manifest path. Session ids must be unique."""
+    ``manifest.json``; returns the manifest path. Session ids must be unique.
+
+    Runs under the dataset's lock (see :func:`dataset_target`). The manifest is written last; when
+    replacing a dataset the old manifest is removed first, so a kill leaves either the old dataset, the
+    new one, or a folder without a manifest (which :func:`read_dataset` refuses) — never a manifest
+    over other files."""
     folder = Path(folder)
     sessions = list(sessions)
     ids = [s.metadata.session_id for s in sessions]
@@ -116,15 +156,31 @@ def write_dataset(sessions: Iterable[Session], folder: PathLike, *, overwrite: b
     if duplicated:
         raise ValidationError(f"write_dataset: duplicated session ids {duplicated}; expected unique ids")
     manifest_path = folder / MANIFEST_NAME
-    _check_new([manifest_path], overwrite)
-    folder.mkdir(parents=True, exist_ok=True)
-    entries, used = [], set()
+    _check_new([manifest_path], overwrite, option)
+    with dataset_target(folder, overwrite=True):
+        _check_new([manifest_path], overwrite, option)
+        try:
+            if manifest_path.exists():
+                manifest_path.unlink()
+            entries = _write_sessions(sessions, folder, overwrite, option)
+            _atomic_write(manifest_path, _json_bytes(DatasetManifest(sessions=tuple(entries))))
+        except OSError as error:
+            raise os_error(folder, "write the dataset", error) from None
+    return manifest_path
+
+
+def _write_sessions(sessions: list[Session], folder: Path, overwrite: bool, option: str) -> list[ManifestEntry]:
+    stems, used = [], set()
     for session in sessions:
         stem = base = _safe_stem(session.metadata.session_id)
         counter = 2
         while stem.lower() in used:
             stem, counter = f"{base}-{counter}", counter + 1
         used.add(stem.lower())
+        stems.append(stem)
+    _check_new([p for stem in stems for p in session_paths(folder / stem)], overwrite, option)
+    entries = []
+    for session, stem in zip(sessions, stems):
         csv_path, json_path = write_session(session, folder / stem, overwrite=overwrite)
         sidecar = read_sidecar(json_path)
         meta = session.metadata
@@ -141,8 +197,7 @@ def write_dataset(sessions: Iterable[Session], folder: PathLike, *, overwrite: b
                 sha256=sidecar.sha256 or "",
             )
         )
-    _atomic_write(manifest_path, _json_bytes(DatasetManifest(sessions=tuple(entries))))
-    return manifest_path
+    return entries
 
 
 def read_manifest(folder: PathLike) -> DatasetManifest:
@@ -187,7 +242,10 @@ def read_dataset(folder: PathLike) -> Dataset:
                 raise ValidationError(f"{where}: file {file_path} not found")
         if session_paths(csv_path) != (csv_path, json_path):
             raise ValidationError(f"{where}: csv {entry.csv!r} and sidecar {entry.sidecar!r} must share a stem")
-        digest = hashlib.sha256(csv_path.read_bytes()).hexdigest()
+        try:
+            digest = hashlib.sha256(csv_path.read_bytes()).hexdigest()
+        except OSError as error:
+            raise os_error(csv_path, "read the session CSV", error) from None
         if digest != entry.sha256:
             raise ValidationError(
                 f"{where}: sha256 of {csv_path.name} is {digest}, expected {entry.sha256} "

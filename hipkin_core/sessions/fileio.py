@@ -50,33 +50,83 @@ def _fsync_dir(folder: Path) -> None:
         os.close(fd)
 
 
+def temp_sibling(path: Path, tag: str = "tmp") -> Path:
+    """A hidden temporary name beside ``path`` owned by this process: ``.<name>.<pid>.<tag>``."""
+    return path.with_name(f".{path.name}.{os.getpid()}.{tag}")
+
+
+def sweep_temp_siblings(path: Path) -> None:
+    """Remove the temporary siblings of ``path`` (``.<name>.<pid>.tmp``) left by processes that died."""
+    from hipkin_core.locks import process_alive
+
+    try:
+        leftovers = list(path.parent.glob(f".{glob_escape(path.name)}.*.tmp"))
+    except OSError:
+        return
+    for leftover in leftovers:
+        pid = leftover.name[len(path.name) + 2 : -len(".tmp")]
+        if pid.isdigit() and int(pid) != os.getpid() and not process_alive(int(pid)):
+            try:
+                if leftover.is_dir():
+                    import shutil
+
+                    shutil.rmtree(leftover, ignore_errors=True)
+                else:
+                    leftover.unlink()
+            except OSError:
+                pass
+
+
+def glob_escape(name: str) -> str:
+    return "".join(f"[{c}]" if c in "*?[" else c for c in name)
+
+
 def _atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` via a temporary file, fsync and rename (never a half-written file)."""
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as handle:
-        handle.write(data)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
+    """Write ``data`` to ``path`` via a temporary sibling, fsync and rename (never a half-written file).
+
+    The temporary file is removed if anything fails; one left by a killed process is removed by the
+    next write of the same file."""
+    sweep_temp_siblings(path)
+    tmp = temp_sibling(path)
+    try:
+        with open(tmp, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise
     _fsync_dir(path.parent)
+
+
+def os_error(path: Path | str, action: str, error: OSError) -> ValidationError:
+    """A one-line error for an operating-system failure on ``path`` (no traceback)."""
+    reason = error.strerror or type(error).__name__
+    return ValidationError(f"{path}: cannot {action} ({reason})")
 
 
 def _json_bytes(model: BaseModel) -> bytes:
     return (json.dumps(model.model_dump(mode="json"), indent=2, allow_nan=False) + "\n").encode("utf-8")
 
 
-def _check_new(paths: Iterable[Path], overwrite: bool) -> None:
+def _check_new(paths: Iterable[Path], overwrite: bool, option: str = "overwrite=True") -> None:
     if overwrite:
         return
     existing = [str(p) for p in paths if p.exists()]
     if existing:
-        raise ValidationError(f"{', '.join(existing)} already exist(s); pass overwrite=True to replace")
+        raise ValidationError(f"{', '.join(existing)} already exist(s); pass {option} to replace")
 
 
 def _read_json_object(path: Path) -> Any:
     """Parse a JSON file, raising ValidationError naming the file, line and column on bad content."""
     try:
         return json.loads(path.read_text(encoding="utf-8"))
+    except OSError as error:
+        raise os_error(path, "read it", error) from None
     except json.JSONDecodeError as error:
         raise ValidationError(
             f"{path}: line {error.lineno}, column {error.colno}: invalid JSON ({error.msg})"

@@ -12,7 +12,8 @@ from hipkin_core.containers import SensorPlacement, SessionMetadata
 from hipkin_core.conventions import FRAME_CONVENTION
 
 SESSION_FORMAT = "hipkin-session"
-SESSION_VERSION = 1
+#: Version 2 adds the block checksums (``block_rows``, ``block_sha256``); version 1 files read as before.
+SESSION_VERSION = 2
 DATASET_FORMAT = "hipkin-dataset"
 DATASET_VERSION = 1
 MANIFEST_NAME = "manifest.json"
@@ -79,6 +80,18 @@ class SessionSidecar(_Schema):
     rows: int | None = Field(default=None, ge=0, description="data rows in the CSV; null while being written")
     sha256: str | None = Field(default=None, description="sha256 of the CSV bytes; null while being written")
     complete: bool = Field(default=True, description="false while a SessionWriter is still writing")
+    block_rows: int | None = Field(default=None, ge=1, description="data rows per checksummed block (version 2)")
+    block_sha256: tuple[str, ...] = Field(
+        default=(), description="sha256 of the bytes of each block of block_rows data rows, recorded as written"
+    )
+
+    @pydantic.model_validator(mode="after")
+    def _blocks_need_a_size(self) -> SessionSidecar:
+        if self.block_sha256 and self.block_rows is None:
+            raise ValueError("block_sha256 is given without block_rows")
+        if any(len(d) != 64 or any(c not in "0123456789abcdef" for c in d) for d in self.block_sha256):
+            raise ValueError("block_sha256: expected 64 lower-case hex digits per block")
+        return self
 
     def header(self) -> list[str]:
         columns = [TIME_COLUMN] + [c.name for c in self.channels]

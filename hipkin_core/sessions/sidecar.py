@@ -32,8 +32,8 @@ def _validate_sidecar_content(sidecar: SessionSidecar, where: str) -> None:
         raise ValidationError(f"{where}: format is {sidecar.format!r}, expected {SESSION_FORMAT!r}")
     if sidecar.version > SESSION_VERSION or sidecar.version < 1:
         raise ValidationError(
-            f"{where}: session format version {sidecar.version} is not supported; this hipkin reads version "
-            f"{SESSION_VERSION}"
+            f"{where}: session format version {sidecar.version} is not supported; this hipkin reads versions "
+            f"1 to {SESSION_VERSION}"
         )
     names = [c.name for c in sidecar.channels]
     if not names:

@@ -14,6 +14,8 @@ import pydantic
 from hipkin_core.containers import ImuRecording, SensorPlacement, SessionMetadata
 from hipkin_core.conventions import FRAME_CONVENTION
 from hipkin_core.errors import ValidationError
+from hipkin_core.locks import WriteLock
+from hipkin_core.sessions.blocks import BLOCK_ROWS
 from hipkin_core.sessions.cells import _csv_line, _format_annotation, _format_float
 from hipkin_core.sessions.fileio import (
     PathLike,
@@ -22,6 +24,7 @@ from hipkin_core.sessions.fileio import (
     _fsync_dir,
     _json_bytes,
     _pydantic_message,
+    os_error,
     session_paths,
 )
 from hipkin_core.sessions.schema import AnnotationSpec, ChannelSpec, LabelSpec, SessionSidecar
@@ -37,14 +40,20 @@ class SessionWriter:
             for sample in source.samples():
                 writer.append(sample.time, sample.values)
 
-    The sidecar is written first (``complete: false``, no row count or sha256), then the CSV header.
+    Start-up runs under the session's lock file (``<stem>.csv.lock``, held until :meth:`close`; a second
+    writer of the same session is refused naming the first one's pid, a lock left by a killed process
+    is taken over). With ``overwrite=True`` an old sidecar is removed first; then the CSV header is
+    written and synced, then the new sidecar (``complete: false``, no row count or sha256), so a kill at
+    any moment never leaves new metadata over old rows.
     Each row goes to the operating system with its own ``write`` call (no user-space buffer), so a
     crash or ``kill -9`` of the process loses nothing that was appended; a power cut loses at most the
     rows since the last :meth:`flush`, which runs ``os.fsync`` every ``sync_every_s`` seconds of
     *data time* or every ``sync_every_rows`` rows, whichever comes first, and on :meth:`close`. What a
     power cut leaves is at worst a truncated last line, which :func:`read_session` drops with a warning.
-    :meth:`close` (also on leaving the ``with`` block, even by an exception) fills in the row count and
-    sha256 and marks the sidecar complete.
+    Every ``block_rows`` rows the CSV is synced and the sha256 of that block is added to the sidecar
+    (``block_sha256``), so the rows of every finished block stay verifiable after a crash.
+    :meth:`close` (also on leaving the ``with`` block, even by an exception) fills in the row count,
+    sha256 and the last block's checksum and marks the sidecar complete.
 
     ``labels`` are the angle label column names (values given per row, NaN = none); ``annotations``
     maps annotation names to dtypes (``"float64"``, ``"int64"``, ``"bool"``, ``"str"``, ...).
@@ -65,14 +74,15 @@ class SessionWriter:
         annotations: Mapping[str, str] | None = None,
         sync_every_s: float = 0.5,
         sync_every_rows: int = 100,
+        block_rows: int = BLOCK_ROWS,
         overwrite: bool = False,
     ):
         if not isinstance(metadata, SessionMetadata):
             raise ValidationError(f"SessionWriter.metadata: expected SessionMetadata, found {type(metadata).__name__}")
-        if not sync_every_s > 0 or int(sync_every_rows) < 1:
+        if not sync_every_s > 0 or int(sync_every_rows) < 1 or int(block_rows) < 1:
             raise ValidationError(
-                f"SessionWriter: sync_every_s must be > 0 and sync_every_rows >= 1, found {sync_every_s!r}, "
-                f"{sync_every_rows!r}"
+                f"SessionWriter: sync_every_s must be > 0 and sync_every_rows, block_rows >= 1, found "
+                f"{sync_every_s!r}, {sync_every_rows!r}, {block_rows!r}"
             )
         # An empty recording validates channel names, units, rate and placements the container's way.
         empty = ImuRecording(
@@ -110,21 +120,45 @@ class SessionWriter:
         _check_new((self.csv_path, self.sidecar_path), overwrite)
         self.sync_every_s = float(sync_every_s)
         self.sync_every_rows = int(sync_every_rows)
+        self.block_rows = int(block_rows)
         self._channels = empty.channels
         self._labels = tuple(labels)
         self._ann = annotation_specs
         self._hash = hashlib.sha256()
+        self._block_hash = hashlib.sha256()
+        self._blocks: list[str] = []
         self._rows = 0
         self._rows_since_sync = 0
         self._last_time: float | None = None
         self._last_sync_time: float | None = None
         self._closed = False
-        self.csv_path.parent.mkdir(parents=True, exist_ok=True)
-        _atomic_write(self.sidecar_path, _json_bytes(self._sidecar))
-        self._file = open(self.csv_path, "wb", buffering=0)  # noqa: SIM115 - closed in close()
-        self._write(_csv_line(self._sidecar.header()))
-        self.flush()
-        _fsync_dir(self.csv_path.parent)
+        self._sidecar = self._sidecar.model_copy(update={"block_rows": self.block_rows})
+        self._lock = WriteLock(self.csv_path, what="session")
+        try:
+            self.csv_path.parent.mkdir(parents=True, exist_ok=True)
+            self._lock.acquire()
+        except OSError as error:
+            raise os_error(self.csv_path.parent, "create the session folder", error) from None
+        try:
+            self._start(overwrite)
+        except BaseException:
+            self._lock.release()
+            raise
+
+    def _start(self, overwrite: bool) -> None:
+        _check_new((self.csv_path, self.sidecar_path), overwrite)  # again, now that the lock is held
+        try:
+            if self.sidecar_path.exists():  # the old metadata goes before any new row is written
+                self.sidecar_path.unlink()
+                _fsync_dir(self.sidecar_path.parent)
+            self._file = open(self.csv_path, "wb", buffering=0)  # noqa: SIM115 - closed in close()
+            self._write(_csv_line(self._sidecar.header()))
+            self._file.flush()
+            os.fsync(self._file.fileno())
+            _fsync_dir(self.csv_path.parent)
+            _atomic_write(self.sidecar_path, _json_bytes(self._sidecar))
+        except OSError as error:
+            raise os_error(self.csv_path, "start the recording", error) from None
 
     # ------------------------------------------------------------------ properties
     @property
@@ -138,7 +172,9 @@ class SessionWriter:
 
     # ------------------------------------------------------------------ writing
     def _write(self, line: str) -> None:
-        data = line.encode("utf-8")
+        self._write_bytes(line.encode("utf-8"))
+
+    def _write_bytes(self, data: bytes) -> None:
         self._hash.update(data)
         view = memoryview(data)
         while view:
@@ -191,14 +227,26 @@ class SessionWriter:
             else:
                 raise ValidationError(f"SessionWriter.append: annotation {spec.name!r} ({spec.dtype}) is required")
             cells.append(_format_annotation(value, spec.dtype, spec.name))
-        self._write(_csv_line(cells))
+        line = _csv_line(cells).encode("utf-8")
+        self._write_bytes(line)
+        self._block_hash.update(line)
         self._rows += 1
         self._rows_since_sync += 1
         self._last_time = time
         if self._last_sync_time is None:
             self._last_sync_time = time
-        if self._rows_since_sync >= self.sync_every_rows or time - self._last_sync_time >= self.sync_every_s:
+        if self._rows % self.block_rows == 0:
+            self._finish_block()
+        elif self._rows_since_sync >= self.sync_every_rows or time - self._last_sync_time >= self.sync_every_s:
             self.flush()
+
+    def _finish_block(self) -> None:
+        """Sync the rows, then record the finished block's checksum in the sidecar (still incomplete)."""
+        self.flush()
+        self._blocks.append(self._block_hash.hexdigest())
+        self._block_hash = hashlib.sha256()
+        sidecar = self._sidecar.model_copy(update={"block_sha256": tuple(self._blocks)})
+        _atomic_write(self.sidecar_path, _json_bytes(sidecar))
 
     def _label_row(self, labels: Sequence[float] | Mapping[str, float] | None) -> np.ndarray:
         count = len(self._labels)
@@ -231,13 +279,24 @@ class SessionWriter:
         Safe to call more than once."""
         if self._closed:
             return
-        self.flush()
-        self._file.close()
-        self._closed = True
-        sidecar = self._sidecar.model_copy(
-            update={"rows": self._rows, "sha256": self._hash.hexdigest(), "complete": True}
-        )
-        _atomic_write(self.sidecar_path, _json_bytes(sidecar))
+        try:
+            self.flush()
+            self._file.close()
+            self._closed = True
+            if self._rows % self.block_rows:
+                self._blocks.append(self._block_hash.hexdigest())
+            sidecar = self._sidecar.model_copy(
+                update={
+                    "rows": self._rows,
+                    "sha256": self._hash.hexdigest(),
+                    "complete": True,
+                    "block_sha256": tuple(self._blocks),
+                }
+            )
+            _atomic_write(self.sidecar_path, _json_bytes(sidecar))
+        finally:
+            self._closed = True
+            self._lock.release()
 
     def __enter__(self) -> SessionWriter:
         return self
