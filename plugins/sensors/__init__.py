@@ -23,6 +23,20 @@ def register_stages(register) -> None:
         "hipkin_plugins.sensors.simulated:SimulatedSource",
         summary="A simulated subject (AB or SK) walking the train/validation protocol: the embedded default",
     )
+    register(
+        "sensor",
+        "icm20948",
+        "hipkin_plugins.sensors.icm20948:Icm20948Source",
+        summary="The suit: three ICM-20948 IMUs over I2C (smbus2), laid out by a suit TOML file (suit=...)",
+        requires=("smbus2",),
+        install="pip install 'hipkin[runtime]'",
+    )
+    register(
+        "sensor",
+        "icm20948-emulated",
+        "hipkin_plugins.sensors.icm20948_emulated:EmulatedIcm20948Source",
+        summary="The icm20948 driver on a register-level emulator serving a simulated walk (no hardware)",
+    )
 
 
 @hookimpl
