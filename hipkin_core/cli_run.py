@@ -24,12 +24,19 @@ def _say(text: str) -> None:
     print(f"hipkin run: {text}", file=sys.stderr, flush=True)
 
 
-def _source_params(suit: Path | None, settings: list[str] | None) -> dict[str, Any]:
+def _source_params(suit: Path | None, settings: list[str] | None, factory: Any) -> dict[str, Any]:
+    """``--set`` parameters, the suit file as ``suit=``, and ``paced=True`` for a source that is read
+    ``now`` (it has ``read_sample``, e.g. the emulated suit, which then serves its walk in real time)
+    unless given: the loop reads it on its own clock. Free-running sources keep their default (not
+    paced: the loop's clock paces them)."""
     params = estimator_params(None, settings)
     if suit is not None:
         if not suit.is_file():
             raise ValidationError(f"--suit {suit}: no such file")
         params.setdefault("suit", str(suit))
+    taken = getattr(factory, "param_names", lambda: ())()
+    if callable(getattr(factory, "read_sample", None)) and "paced" in taken:
+        params.setdefault("paced", True)
     return params
 
 
@@ -115,7 +122,7 @@ def run(
         raise ValidationError("hipkin run: give --suit suit.toml (the ICM-20948 suit) or --source NAME (e.g. replay)")
     model_obj = load_estimator(model, estimator=estimator)
     spec = get_registry().spec("sensor", name)
-    sensor = build_stage("sensor", name, _source_params(suit, set_))
+    sensor = build_stage("sensor", name, _source_params(suit, set_, spec.load_factory()))
     outputs = _outputs(log, subject, csv, udp, stdout, sync_every)
     clock = _clock(trigger, trigger_edge, trigger_bias, model_obj.rate_hz)
     header = describe_estimator(model_obj)

@@ -3,7 +3,8 @@
 Per tick of the :mod:`clock <hipkin_core.realtime_clock>` (internal 50 Hz with absolute deadlines, or
 an external trigger), :class:`RealtimeLoop`:
 
-1. **reads one sample** — ``source.read_sample(deadline)`` when the source has it (the ICM-20948 suit:
+1. **reads one sample** (a source with an ``open()`` method is opened before the first tick, so its
+   start-up does not fall in a tick) — ``source.read_sample(deadline)`` when the source has it (the ICM-20948 suit:
    read every sensor once, now; ``deadline`` is a ``time.monotonic()`` time in seconds by which the read
    must be done, ``read_budget`` of the period after the tick), else the next of ``source.samples()``
    (free-running sources: replay, simulated; they must not pace themselves — the clock paces);
@@ -299,6 +300,9 @@ class RealtimeLoop:
         columns = self._columns
         stats, clock, writer, direct = self.stats, self.clock, self.writer, self.direct
         perf = time.perf_counter_ns
+        opener = getattr(self.source, "open", None)
+        if callable(opener):  # start the hardware now, not in the first tick's read
+            opener()
         read = self._reader()
         self.estimator.reset()
         for output in direct:
