@@ -1,10 +1,53 @@
-"""Built-in 2D pose models: the ViTPose checkpoints' catalogue (the ViTPose stages are the vision-2
-issue). The YOLO pose head (``yolo-pose``, ``yolo-pose-onnx``) lives with the rest of the YOLO family in
-the ``detectors`` plugin, so the two share one YOLO runtime without a plugin importing another.
+"""Built-in 2D pose models: native ViTPose S/B/L/H (torch, ``vitpose-*``; ONNX Runtime, ``vitpose-*-onnx``)
+and the ViTPose checkpoints' catalogue. The YOLO pose head (``yolo-pose``, ``yolo-pose-onnx``) lives with
+the rest of the YOLO family in the ``detectors`` plugin, so the two share one YOLO runtime without a
+plugin importing another.
 
-This module only registers (the weights catalogue); nothing heavy is imported when plugins are listed.
+This module only registers (lazy "module:Class" factories and the weights catalogue); nothing heavy is
+imported when plugins are listed.
 """
 
 from __future__ import annotations
 
+from hipkin_core.hookspecs import hookimpl
 from hipkin_plugins.pose2d.catalog import register_weights  # noqa: F401  (a hook of this plugin)
+
+_SIZES = {"small": "24.3 M", "base": "90.0 M", "large": "308.5 M", "huge": "637.2 M"}  # parameters
+#: (name suffix, module, class suffix, summary, requires, install)
+_BACKENDS = (
+    (
+        "",
+        "vitpose",
+        "",
+        "COCO-17 keypoints from ViTPose-{S} ({parameters} parameters), native torch, on box crops; mmpose 1.x or "
+        "ViTPose-repository checkpoints",
+        ["torch", "cv2"],
+        "pip install 'hipkin[vision]'",
+    ),
+    (
+        "-onnx",
+        "vitpose_onnx",
+        "Onnx",
+        "vitpose-{size} on an ONNX export (fp32 or dynamic int8): onnxruntime + numpy + cv2 only",
+        ["onnxruntime", "cv2"],
+        "pip install 'hipkin[runtime,video]' (exporting a checkpoint needs 'hipkin[vision]')",
+    ),
+)
+
+
+@hookimpl
+def register_stages(register) -> None:
+    for size, parameters in _SIZES.items():
+        for suffix, module, class_suffix, summary, requires, install in _BACKENDS:
+            register(
+                "pose2d",
+                f"vitpose-{size}{suffix}",
+                f"hipkin_plugins.pose2d.{module}:VitPose{size.capitalize()}{class_suffix}",
+                summary=summary.format(S=size[0].upper(), size=size, parameters=parameters),
+                consumes="video|track",
+                produces="coco17",
+                weights=[f"vitpose-{size}-mmpose", f"vitpose-{size}-original"],
+                licence="Apache-2.0",
+                requires=requires,
+                install=install,
+            )
