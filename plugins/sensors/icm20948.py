@@ -140,6 +140,9 @@ class Icm20948:
         self.suit = suit
         self.clock = clock
         self._bank: int | None = None
+        #: Set-up transactions are retried this many times (data reads are retried by the source, in time).
+        self._setup_attempts = suit.health.attempts
+        self._ready_unread = False  # data-ready was seen, the burst not yet read
         axes = [a.lstrip("-") for a in config.axis_map]
         self._index = np.array(["xyz".index(a) for a in axes])
         self._sign = np.array([-1.0 if a.startswith("-") else 1.0 for a in config.axis_map])
@@ -148,14 +151,19 @@ class Icm20948:
         return self.config.describe()
 
     # ------------------------------------------------------------------ transactions
-    def _guard(self, action: Callable[[], Any]) -> Any:
-        try:
-            self.bus.select(self.config.mux)
-            return action()
-        except OSError:
-            self._bank = None
-            self.bus.forget()
-            raise
+    def _guard(self, action: Callable[[], Any], attempts: int = 1) -> Any:
+        """Run one transaction (after opening the mux channel), up to ``attempts`` times on I2C errors;
+        an error leaves the bank and mux caches unknown, so the next try sets them again."""
+        for attempt in range(1, attempts + 1):
+            try:
+                self.bus.select(self.config.mux)
+                return action()
+            except OSError:
+                self._bank = None
+                self.bus.forget()
+                if attempt == attempts:
+                    raise
+        raise AssertionError("unreachable")  # pragma: no cover
 
     def _set_bank(self, bank: int) -> None:
         if self._bank != bank:
@@ -163,19 +171,19 @@ class Icm20948:
             self.bus.smbus.write_byte_data(self.config.address, dev.REG_BANK_SEL, bank << dev.BANK_SHIFT)
             self._bank = bank
 
-    def read(self, register: dev.Register) -> int:
+    def read(self, register: dev.Register, attempts: int = 1) -> int:
         def action() -> int:
             self._set_bank(register.bank)
             return int(self.bus.smbus.read_byte_data(self.config.address, register.address))
 
-        return self._guard(action)
+        return self._guard(action, attempts)
 
-    def write(self, register: dev.Register, value: int) -> None:
+    def write(self, register: dev.Register, value: int, attempts: int = 1) -> None:
         def action() -> None:
             self._set_bank(register.bank)
             self.bus.smbus.write_byte_data(self.config.address, register.address, value)
 
-        self._guard(action)
+        self._guard(action, attempts)
 
     def read_block(self, register: dev.Register, length: int) -> bytes:
         def action() -> bytes:
@@ -188,7 +196,7 @@ class Icm20948:
     def probe(self) -> None:
         """Check ``WHO_AM_I``; raises :class:`SensorError` naming bus, address, mux channel and the value."""
         try:
-            found = self.read(dev.WHO_AM_I)
+            found = self.read(dev.WHO_AM_I, self._setup_attempts)
         except OSError as error:
             raise SensorError(
                 f"ICM-20948 {self.describe()}: no answer ({error}); expected WHO_AM_I 0x{dev.WHO_AM_I_VALUE:02X}. "
@@ -202,7 +210,7 @@ class Icm20948:
 
     def reset(self) -> None:
         """Device reset (every register to its default, bank 0, asleep)."""
-        self.write(dev.PWR_MGMT_1, dev.PWR_DEVICE_RESET)
+        self.write(dev.PWR_MGMT_1, dev.PWR_DEVICE_RESET, self._setup_attempts)
         self._bank = None
 
     def configure(self) -> None:
@@ -220,21 +228,29 @@ class Icm20948:
             (dev.ACCEL_CONFIG, dev.accel_config(config.accel_range_g, config.accel_dlpf_cfg)),
         ]
         for register, value in wanted:
-            self.write(register, value)
+            self.write(register, value, self._setup_attempts)
         for register, value in wanted:
-            found = self.read(register)
+            found = self.read(register, self._setup_attempts)
             if found != value:
                 raise SensorError(
                     f"ICM-20948 {self.describe()}: {register.name} reads back 0x{found:02X} after writing 0x{value:02X}"
                 )
-        self.read(dev.INT_STATUS_1)  # clear a stale data-ready flag; leaves bank 0 selected
+        self.read(dev.INT_STATUS_1, self._setup_attempts)  # clear a stale data-ready flag; leaves bank 0
 
     # ------------------------------------------------------------------ data
-    def read_raw(self) -> np.ndarray | None:
-        """The (6,) int16 counts of a new sample, or None when data-ready is clear (nothing new)."""
-        if not self.read(dev.INT_STATUS_1) & dev.RAW_DATA_0_RDY:
-            return None
-        return dev.decode_burst(self.read_block(dev.ACCEL_XOUT_H, dev.DATA_BURST_LENGTH))
+    def read_raw(self, retry: bool = False) -> np.ndarray | None:
+        """The (6,) int16 counts of a new sample, or None when data-ready is clear (nothing new).
+
+        Reading ``INT_STATUS_1`` clears the data-ready bit, so a ``retry`` after the status said "ready"
+        but the burst failed goes straight to the burst (the latched sample is still there)."""
+        if not (retry and self._ready_unread):
+            self._ready_unread = False
+            if not self.read(dev.INT_STATUS_1) & dev.RAW_DATA_0_RDY:
+                return None
+            self._ready_unread = True
+        counts = dev.decode_burst(self.read_block(dev.ACCEL_XOUT_H, dev.DATA_BURST_LENGTH))
+        self._ready_unread = False
+        return counts
 
     def to_segment(self, counts: np.ndarray) -> np.ndarray:
         """(6,) counts → accel (m/s²) and gyro (rad/s) in the segment frame (chip axes remapped)."""
@@ -356,6 +372,10 @@ class Icm20948Source(SensorSource):
     def get_params(self) -> dict[str, Any]:
         return {"suit": self.suit, "calibrate": self.calibrate_on_open}
 
+    def kit_tags(self) -> dict[str, Any]:
+        """The contract kit checks the 18 suit channels at the suit's rate."""
+        return {"channels": IMU_CHANNELS, "rate_hz": self.rate_hz}
+
     # ------------------------------------------------------------------ SensorSource interface
     @property
     def channels(self) -> tuple[str, ...]:
@@ -423,7 +443,7 @@ class Icm20948Source(SensorSource):
             for number in pending:
                 slot = self._slots[number]
                 try:
-                    counts = slot.chip.read_raw()
+                    counts = slot.chip.read_raw(retry=tries > 1)
                 except OSError as error:
                     slot.health.last_error = f"{type(error).__name__}: {error}"
                     in_time = deadline is None or self.clock.now() < deadline
