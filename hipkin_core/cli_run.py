@@ -160,7 +160,7 @@ def run(
     if summary_json is not None:
         payload = {"stop_reason": summary.stop_reason, "rows": summary.rows, "wall_s": summary.wall_s}
         payload |= {"cpu_s": summary.cpu_s, "cpu_share": summary.cpu_share, "run_id": loop.session_id}
-        payload |= {"stats": summary.stats.as_dict(), "writer": summary.writer}
+        payload |= {"stats": summary.stats.as_dict(), "writer": summary.writer, "health": summary.health}
         summary_json.write_text(json.dumps(payload, indent=2, default=str))
     if summary.exit_code:
         raise typer.Exit(summary.exit_code)

@@ -29,12 +29,13 @@ or the end of the source).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
@@ -100,10 +101,31 @@ class InputGuard:
         return self._last.copy(), failed
 
 
+def source_health(source: SensorSource) -> dict[str, dict[str, Any]]:
+    """What a source with a ``health()`` method (the suit: one record per sensor) reports, as plain
+    dictionaries; empty for sources without one."""
+    health = getattr(source, "health", None)
+    if not callable(health):
+        return {}
+    try:
+        report = health()
+    except Exception as exc:  # noqa: BLE001 - a report, not a reason to lose the summary
+        return {"health()": {"error": f"{type(exc).__name__}: {exc}"}}
+    records = {}
+    for name, record in dict(report).items():
+        if dataclasses.is_dataclass(record) and not isinstance(record, type):
+            records[str(name)] = dataclasses.asdict(record)
+        elif isinstance(record, Mapping):
+            records[str(name)] = dict(record)
+        else:
+            records[str(name)] = {"state": str(record)}
+    return records
+
+
 @dataclass
 class RunSummary:
-    """What a run did: why it stopped, rows, wall and CPU time (all threads), the loop's stats and the
-    writer thread's counters."""
+    """What a run did: why it stopped, rows, wall and CPU time (all threads), the loop's stats, the
+    writer thread's counters and the source's own health report (per sensor, if it has one)."""
 
     stop_reason: str
     rows: int
@@ -111,6 +133,7 @@ class RunSummary:
     cpu_s: float
     stats: LoopStats
     writer: dict[str, Any] = field(default_factory=dict)
+    health: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     @property
     def cpu_share(self) -> float:
@@ -141,6 +164,9 @@ class RunSummary:
             )
         if stats.udp_errors:
             lines.append(f"udp: {stats.udp_errors} datagrams refused by the operating system")
+        for name, record in self.health.items():
+            fields = ", ".join(f"{k} {v}" for k, v in record.items() if v is not None)
+            lines.append(f"sensor {name}: {fields}")
         return lines
 
 
@@ -398,6 +424,7 @@ class RealtimeLoop:
                 "max_queued": writer.max_queued,
                 "cpu_s": writer.cpu_s,
             },
+            health=source_health(self.source),
         )
 
     def _report(self, stats: LoopStats, elapsed_ns: int) -> None:
@@ -421,4 +448,4 @@ class RealtimeLoop:
         return failure
 
 
-__all__ = ["EXIT_CODES", "InputGuard", "RealtimeLoop", "RunSummary", "sensor_of"]
+__all__ = ["EXIT_CODES", "InputGuard", "RealtimeLoop", "RunSummary", "sensor_of", "source_health"]

@@ -155,13 +155,26 @@ def estimates(session: Session, *, valid_only: bool = False) -> JointAngles:
 _CLOSE = object()
 
 
+def _lower_priority(nice: int) -> None:
+    """Raise the calling thread's nice value by ``nice`` (Linux schedules threads as tasks), so that waking
+    the writer never preempts the loop; elsewhere, or if refused, nothing happens."""
+    if nice <= 0 or not hasattr(os, "setpriority") or not sys.platform.startswith("linux"):
+        return
+    try:
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, min(os.getpriority(os.PRIO_PROCESS, tid) + nice, 19))
+    except OSError:
+        pass
+
+
 class ThreadedOutputs:
     """Runs ``outputs`` in one writer thread fed through a bounded queue of ``queue_size`` rows (see
-    the module docstring). ``emit`` never blocks: it returns False (and counts the row in
-    :attr:`dropped`) when the queue is full. A failing output stops the thread; :attr:`error` holds the
-    exception and the loop stops (the log is not optional)."""
+        the module docstring). ``emit`` never blocks: it returns False (and counts the row in
+        :attr:`dropped`) when the queue is full. A failing output stops the thread; :attr:`error` holds the
+        exception and the loop stops (the log is not optional). The thread runs ``nice`` steps below the loop
+    (Linux), so that waking it for a row does not preempt the loop."""
 
-    def __init__(self, outputs: Sequence[Output], *, queue_size: int = 1024, sync_every_s: float = 0.5):
+    def __init__(self, outputs: Sequence[Output], *, queue_size: int = 1024, sync_every_s: float = 0.5, nice: int = 10):
         if int(queue_size) < 1 or not sync_every_s > 0:
             raise ValidationError(
                 f"ThreadedOutputs: queue_size must be >= 1 and sync_every_s > 0, found {queue_size!r}, {sync_every_s!r}"
@@ -169,6 +182,7 @@ class ThreadedOutputs:
         self.outputs = list(outputs)
         self.queue_size = int(queue_size)
         self.sync_every_s = float(sync_every_s)
+        self.nice = int(nice)
         self._queue: queue.Queue[Any] = queue.Queue(maxsize=self.queue_size)
         self._thread: threading.Thread | None = None
         self.error: BaseException | None = None
@@ -198,6 +212,7 @@ class ThreadedOutputs:
         return self._queue.qsize()
 
     def _run(self) -> None:
+        _lower_priority(self.nice)
         get = self._queue.get
         dirty = False
         last_sync = time.monotonic()

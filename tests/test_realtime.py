@@ -371,3 +371,28 @@ def test_signals_stop_the_loop_gracefully(tmp_path, signum, reason, code):
         warnings.simplefilter("error")
         session = read_session(log.stem)  # complete: sidecar closed with row count and sha256
     assert len(session.imu) == summary.rows and 5 <= summary.rows <= 40
+
+
+class SuitLikeSource(ReadSampleSource):
+    """read_sample + health(), like the ICM-20948 suit."""
+
+    def health(self):
+        from dataclasses import dataclass
+
+        @dataclass
+        class Health:
+            state: str
+            fresh: int
+            last_error: str | None = None
+
+        return {"pelvis": Health("ok", self.index), "left_thigh": Health("lost", 0, "OSError: NACK")}
+
+
+def test_the_summary_carries_the_sources_health_report():
+    _, summary = run_loop(SuitLikeSource(walk(4)), max_ticks=6)
+    assert summary.health == {
+        "pelvis": {"state": "ok", "fresh": 6, "last_error": None},
+        "left_thigh": {"state": "lost", "fresh": 0, "last_error": "OSError: NACK"},
+    }
+    assert "sensor left_thigh: state lost, fresh 0, last_error OSError: NACK" in summary.lines()
+    assert summary.stop_reason == "ticks" and summary.rows == 6
