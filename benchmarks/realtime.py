@@ -73,6 +73,29 @@ def _exact(values: np.ndarray) -> str:
     return f"p50 {np.percentile(values, 50):.3f}, p99 {np.percentile(values, 99):.3f}, max {values.max():.3f} ms"
 
 
+def _step_reference(model: Path, rows: np.ndarray) -> str:
+    """The same model's ``step`` back to back (warm caches) and after a 20 ms sleep each (as in the loop)."""
+    from hipkin_core.models import load_estimator
+
+    estimator = load_estimator(model)
+    estimator.reset()
+    clock = time.perf_counter_ns
+    warm, slept = [], []
+    for row in rows[:3000]:
+        start = clock()
+        estimator.step(row)
+        warm.append(clock() - start)
+    for row in rows[:250]:
+        time.sleep(0.02)
+        start = clock()
+        estimator.step(row)
+        slept.append(clock() - start)
+    return (
+        f"reference, the same step in this process: back to back {_exact(np.array(warm[100:]) / 1e6)}; "
+        f"after a 20 ms sleep each {_exact(np.array(slept) / 1e6)}"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=10.0, help="length of the run (default 10)")
@@ -121,6 +144,10 @@ def main() -> None:
         summary = json.loads(summary_path.read_text())
         log = read_session(folder / "log" / "bench")
         angles = estimates(log)
+        from hipkin_core.models import load_estimator
+
+        channels = load_estimator(model).input_channels
+        reference = _step_reference(model, log.imu.select(channels).values)
 
     stats, writer = summary["stats"], summary["writer"]
     rows = summary["rows"]
@@ -144,6 +171,7 @@ def main() -> None:
     print(f"  inference      {infer['mean_ms']:.3f} ms   [{_exact(np.asarray(log.annotations['inference_ms']))}]")
     print(f"  output         {out['mean_ms']:.3f} ms   (UDP send + enqueue for the writer; p99 {out['p99_ms']:.3f})")
     print(f"  logging        {per_row_us / 1e3:.3f} ms CPU per row in the writer thread ({writer['syncs']} fsyncs)")
+    print(reference)
     print(f"load average after: {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 
