@@ -1,0 +1,99 @@
+"""Which checkpoint a VideoPose3D stage loads, and where its file is (no torch here).
+
+``weights=None`` picks the default: the official COCO-input checkpoint
+(``videopose3d-h36m-detectron-coco``) when it is in the weights cache, otherwise the lifter trained on
+simulated data that ships inside this plugin (``videopose3d-sim``). The stage stores the name it chose
+as its ``weights`` parameter, so the labels' provenance says which one ran.
+
+Shipped files: the core's :func:`~hipkin_core.weights.locate` finds a file a package ships through the
+installed distribution's file list (``Weights.package``); in an editable (development) install that list
+does not point into the source tree, so a catalogue entry shipped in ``data/`` beside this module is
+also looked for there and verified against its sha256 the same way.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from hipkin_core.errors import ValidationError
+from hipkin_core.weights import MissingWeightsError, Weights, locate, verify, where
+from hipkin_plugins.lifters import catalog
+
+DATA_DIR = Path(__file__).resolve().parent / "data"
+_VERIFIED: dict[tuple[str, int, int], str] = {}
+
+
+def default_weights() -> Weights:
+    """The official COCO-input checkpoint when cached, else the shipped simulated-data lifter."""
+    official = catalog.VIDEOPOSE3D_DETECTRON_COCO
+    return official if where(official)[0] == "cache" else catalog.VIDEOPOSE3D_SIM
+
+
+def catalogue_entry(spec: str | Path | Weights) -> Weights | None:
+    """The catalogue entry ``spec`` names (a Weights, a registered name, or a file with a catalogued name)."""
+    if isinstance(spec, Weights):
+        return spec
+    by_name = {w.name: w for w in catalog.CATALOGUE}
+    if str(spec) in by_name:
+        return by_name[str(spec)]
+    file_name = Path(str(spec)).name
+    return next((w for w in catalog.CATALOGUE if w.file_name == file_name), None)
+
+
+def shipped_path(weights: Weights) -> Path | None:
+    """The copy of ``weights`` in this plugin's ``data/`` folder, if there is one."""
+    path = DATA_DIR / weights.file_name
+    return path if weights.package is not None and path.is_file() else None
+
+
+def locate_weights(spec: str | Path | Weights) -> Path:
+    """The verified file of a catalogue entry (cache, installed package, or this plugin's ``data/``), or
+    an existing file given by path (used as given: the user chose it)."""
+    entry = catalogue_entry(spec)
+    if entry is not None and (isinstance(spec, Weights) or str(spec) == entry.name):
+        try:
+            return locate(entry)
+        except MissingWeightsError:
+            shipped = shipped_path(entry)
+            if shipped is None:
+                raise
+            status = shipped.stat()
+            key = (str(shipped), status.st_size, status.st_mtime_ns)
+            if key not in _VERIFIED:
+                _VERIFIED[key] = verify(entry, shipped)
+            return shipped
+    path = Path(str(spec)).expanduser()
+    if path.is_file():
+        return path.resolve()
+    names = ", ".join(w.name for w in catalog.CATALOGUE)
+    raise MissingWeightsError(
+        f"{str(spec)!r} is neither an existing checkpoint file nor a known lifter checkpoint ({names})"
+    )
+
+
+def declared_input_layout(spec: str | Path | Weights) -> str | None:
+    """The 2D layout the catalogue says a checkpoint takes, or None for an uncatalogued file."""
+    entry = catalogue_entry(spec)
+    layout: Any = entry.metadata.get("input_layout") if entry is not None else None
+    return str(layout) if layout else None
+
+
+def weights_label(spec: str | Path | Weights) -> str | Path:
+    """What a stage records as its ``weights`` parameter: a catalogue name, or the path given."""
+    if isinstance(spec, Weights):
+        return spec.name
+    if not isinstance(spec, (str, Path)):
+        raise ValidationError(f"weights: expected a checkpoint name, a path or a Weights, found {type(spec).__name__}")
+    return spec
+
+
+__all__ = [
+    "DATA_DIR",
+    "catalogue_entry",
+    "declared_input_layout",
+    "default_weights",
+    "locate_weights",
+    "shipped_path",
+    "weights_label",
+]
