@@ -93,7 +93,7 @@ def test_outputs_depend_on_exactly_the_receptive_field(config):
 def test_changing_the_future_never_changes_the_past(fitted):
     recording = data.example_sessions(1, seed=3, length=900)[0].imu
     values = np.array(recording.values)
-    values[500:] = np.random.default_rng(0).normal(0.0, 20.0, values[500:].shape)
+    values[500:] = np.random.default_rng(0).normal(0.0, 5.0, values[500:].shape)  # large, within physical limits
     full = fitted.predict(recording).values
     changed = fitted.predict(recording.replace(values=values)).values
     np.testing.assert_array_equal(changed[:500], full[:500])

@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 import math
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,6 +15,7 @@ import numpy as np
 from hipkin_core.containers import ImuRecording, JointAngles, Session
 from hipkin_core.errors import ValidationError
 from hipkin_core.locks import WriteLock
+from hipkin_core.plausibility import ChannelLimits, SaturationWarning, check_angles, check_values
 from hipkin_core.sessions.blocks import BLOCK_ROWS, block_digests, line_ends, verify_blocks
 from hipkin_core.sessions.cells import (
     _annotation_column,
@@ -42,6 +44,7 @@ from hipkin_core.sessions.schema import (
     SessionSidecar,
 )
 from hipkin_core.sessions.sidecar import _check_column_names, _validate_sidecar_content, read_sidecar
+from hipkin_core.timebase import check_timebase
 
 # ---------------------------------------------------------------------------------------- writing
 
@@ -171,11 +174,17 @@ def _split_lines(csv_path: Path) -> _CsvLines:
     return _CsvLines([line[:-1] if line.endswith("\r") else line for line in lines], truncated, data)
 
 
-def read_session(path: PathLike) -> Session:
+def read_session(path: PathLike, *, allow_gaps: bool = False) -> Session:
     """Read a session written by :func:`write_session` or :class:`SessionWriter`.
 
     ``path`` is the CSV, the sidecar or their common stem. Raises :class:`ValidationError` on anything
     malformed; a truncated last line is dropped with a :class:`UserWarning` (see the module docstring).
+    Values are checked for plausibility (:mod:`hipkin_core.plausibility`: IMU values beyond the declared
+    full scale or physical limits and angle labels beyond ±180° are refused naming the line and column;
+    saturated samples are a :class:`~hipkin_core.plausibility.SaturationWarning`) and so is the time line
+    (:mod:`hipkin_core.timebase`): time stamps that do not advance at ``rate_hz`` are refused, and so are
+    gaps unless ``allow_gaps=True`` (then cut the session with
+    :func:`~hipkin_core.timebase.split_at_gaps`).
     """
     csv_path, json_path = session_paths(path)
     sidecar = read_sidecar(json_path)
@@ -285,11 +294,37 @@ def read_session(path: PathLike) -> Session:
     for j, spec in enumerate(sidecar.annotations):
         annotations[spec.name] = _annotation_column(ann_cells[j], spec, csv_path, numeric + j, expected)
 
-    # Row count and checksums.
+    # Row count and checksums, then plausible values and time.
     _check_counts(sidecar, split, len(rows), csv_path, json_path, notes)
+    _check_plausible(sidecar, times, values, labels, csv_path, expected, allow_gaps)
     if notes:
         warnings.warn("; ".join(notes), UserWarning, stacklevel=2)
     return _build_session(sidecar, csv_path, json_path, times, values, labels, annotations, len(rows))
+
+
+def _check_plausible(
+    sidecar: SessionSidecar,
+    times: np.ndarray,
+    values: np.ndarray,
+    labels: np.ndarray,
+    csv_path: Path,
+    header: list[str],
+    allow_gaps: bool,
+) -> None:
+    limits = ChannelLimits.of(
+        [c.name for c in sidecar.channels], [c.unit for c in sidecar.channels], sidecar.placements
+    )
+    n_channels = len(sidecar.channels)
+
+    def cell(offset: int) -> Callable[[int, int], str]:
+        return lambda row, col: f"{csv_path}: line {row + 2}, column {col + offset + 1} ({header[col + offset]!r})"
+
+    report = check_values(values, limits, cell(1))
+    if report:
+        warnings.warn(report.message(str(csv_path)), SaturationWarning, stacklevel=3)
+    if sidecar.labels is not None and labels.shape[1]:
+        check_angles(labels, sidecar.labels.columns, cell(1 + n_channels))
+    check_timebase(times, sidecar.rate_hz, lambda row: f"{csv_path}: line {row + 2}", allow_gaps=allow_gaps)
 
 
 def _promised_rows(sidecar: SessionSidecar) -> int:

@@ -221,9 +221,10 @@ def read_manifest(folder: PathLike) -> DatasetManifest:
     return manifest
 
 
-def read_dataset(folder: PathLike) -> Dataset:
+def read_dataset(folder: PathLike, *, allow_gaps: bool = False) -> Dataset:
     """Read a dataset folder, checking every manifest entry against its files (existence, metadata,
-    row count and sha256) and raising :class:`ValidationError` naming the entry on any mismatch."""
+    row count and sha256) and raising :class:`ValidationError` naming the entry on any mismatch.
+    ``allow_gaps`` as for :func:`~hipkin_core.sessions.read_session`."""
     folder = Path(folder)
     if folder.name == MANIFEST_NAME:
         folder = folder.parent
@@ -251,7 +252,7 @@ def read_dataset(folder: PathLike) -> Dataset:
                 f"{where}: sha256 of {csv_path.name} is {digest}, expected {entry.sha256} "
                 f"(the file changed after the manifest was written)"
             )
-        session = read_session(csv_path)
+        session = read_session(csv_path, allow_gaps=allow_gaps)
         meta = session.metadata
         for key in ("session_id", "subject", "gait", "protocol", "label_source"):
             if getattr(meta, key) != getattr(entry, key):

@@ -19,13 +19,14 @@ from hipkin_core.conventions import ANGLE_NAMES, FRAME_CONVENTION, IMU_CHANNELS
 from hipkin_core.errors import ModelMismatchError, ValidationError
 from hipkin_core.model_header import ModelHeader
 from hipkin_core.stages import Estimator
+from hipkin_plugins.estimators.guarded import GuardedInput
 from hipkin_plugins.estimators.lagged_features import LaggedFeatures
 
 FORMAT = "hipkin-ridge"
 FORMAT_VERSION = 1
 
 
-class RidgeEstimator(Estimator):
+class RidgeEstimator(GuardedInput, Estimator):
     """Ridge regression on lagged IMU features (lags in samples, causal moving means)."""
 
     model_format = FORMAT
@@ -94,6 +95,7 @@ class RidgeEstimator(Estimator):
             if session.labels is None:
                 raise ValidationError(f"RidgeEstimator.fit: session {session.metadata.session_id!r} has no labels")
             self.check_compatible(session.imu)
+            self.check_training_session(session)
             features.append(self._features.batch(session.imu.select(self.channels).values))
             targets.append(np.stack([session.labels.column(name) for name in self.outputs], axis=1))
         x, y = np.concatenate(features), np.concatenate(targets)
@@ -138,13 +140,20 @@ class RidgeEstimator(Estimator):
     def predict(self, recording: ImuRecording) -> JointAngles:
         self._require_fitted()
         self.check_compatible(recording)
+        self.check_input(recording, "predict")
         values = self._linear(self._features.batch(recording.select(self.channels).values))
         return self._angles(values, recording, definition="ridge")
 
-    def reset(self) -> None:
+    def _reset_history(self) -> None:
         self._primed = False
 
-    def step(self, values: np.ndarray) -> np.ndarray:
+    def reset(self) -> None:
+        self._reset_history()
+        self._forget_stream()
+
+    def step(self, values: np.ndarray, time: float | None = None) -> np.ndarray:
+        """One sample (C,) of ``input_channels`` → the newest estimate; ``time`` (s), if given, is checked
+        for gaps (a gap resets the history: see :mod:`hipkin_plugins.estimators.guarded`)."""
         self._require_fitted()
         sample = np.asarray(values, dtype=np.float64)
         if sample.shape != (len(self.channels),) or not np.isfinite(sample).all():
@@ -152,6 +161,7 @@ class RidgeEstimator(Estimator):
                 f"RidgeEstimator.step: expected {len(self.channels)} finite values in the order of "
                 f"input_channels, found shape {sample.shape}"
             )
+        self._admit(sample, time)
         if not self._primed:
             self._window[:] = sample[:, None]
             self._primed = True

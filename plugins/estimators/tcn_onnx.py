@@ -39,6 +39,7 @@ import onnxruntime as ort
 from hipkin_core.containers import ImuRecording, JointAngles, Session
 from hipkin_core.errors import HipkinError, ValidationError
 from hipkin_core.stages import Estimator
+from hipkin_plugins.estimators.guarded import GuardedInput
 from hipkin_plugins.estimators.onnx_format import FORMAT, FORMAT_VERSION, METADATA_FILE, sha256_file
 
 #: Steps between two re-alignments of the ring buffers (rounded up to a multiple of every dilation).
@@ -315,7 +316,7 @@ class RingRunner(_Runner):
 # ---------------------------------------------------------------------------------------- estimator
 
 
-class TcnOnnxEstimator(Estimator):
+class TcnOnnxEstimator(GuardedInput, Estimator):
     """A trained TCN exported to ONNX, run with onnxruntime: inference only (train with ``tcn``, then
     ``hipkin export``). ``path``: the export folder (or its ``model.json``)."""
 
@@ -404,6 +405,7 @@ class TcnOnnxEstimator(Estimator):
     # ------------------------------------------------------------------ inference
     def predict(self, recording: ImuRecording) -> JointAngles:
         self.check_compatible(recording)
+        self.check_input(recording, "predict")
         x = np.ascontiguousarray(recording.select(self._channels).values.T, dtype=np.float32)[None]
         if x.shape[2] == 0:
             values = np.zeros((0, len(self._outputs)))
@@ -426,13 +428,26 @@ class TcnOnnxEstimator(Estimator):
         """A separate streaming session on the portable packed-state graph (``tcn_step.onnx``)."""
         return PackedRunner(open_session(self._folder / self._meta["files"]["step"]), self._meta)
 
+    def _reset_history(self) -> None:
+        self._streaming().reset()
+
     def reset(self) -> None:
         """Forget the history (zero state). Also builds the streaming session on first use, so call it
         before a real-time loop."""
-        self._streaming().reset()
+        self._reset_history()
+        self._forget_stream()
 
-    def step(self, values: np.ndarray) -> np.ndarray:
+    def step(self, values: np.ndarray, time: float | None = None) -> np.ndarray:
+        """One sample (C,) of ``input_channels`` → the newest estimate (float64). ``time`` (s), if given, is
+        checked: a time stamp more than 1.5 periods after the previous one resets the history (see
+        :mod:`hipkin_plugins.estimators.guarded`); impossible values are refused, the state untouched."""
         runner = self._runner or self._streaming()
+        if type(values) is not np.ndarray:
+            values = np.asarray(values, dtype=np.float64)
+        if values.shape == runner._shape:  # else runner.step raises naming the shape
+            guard = self._stream_guard_ or self._guard()
+            if guard.admit(values, time):
+                runner.reset()
         return runner.step(values)
 
     def get_state(self) -> np.ndarray:

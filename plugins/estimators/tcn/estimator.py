@@ -36,6 +36,7 @@ from hipkin_core.errors import ModelMismatchError, ValidationError
 from hipkin_core.model_header import ModelHeader
 from hipkin_core.splits import slice_session, time_blocked_split
 from hipkin_core.stages import Estimator
+from hipkin_plugins.estimators.guarded import GuardedInput
 from hipkin_plugins.estimators.tcn.config import MODEL_FIELDS, TRAINING_FIELDS, TcnConfig, TrainingConfig
 from hipkin_plugins.estimators.tcn.model import TcnNetwork
 from hipkin_plugins.estimators.tcn.training import (
@@ -101,7 +102,7 @@ def _sha256(arrays: Sequence[np.ndarray]) -> str:
     return digest.hexdigest()
 
 
-class TcnEstimator(Estimator):
+class TcnEstimator(GuardedInput, Estimator):
     """Temporal convolutional network estimator.
 
     Configure with ``model=TcnConfig(...)`` / ``training=TrainingConfig(...)`` (or dicts), and/or with
@@ -273,6 +274,7 @@ class TcnEstimator(Estimator):
             if session.labels is None:
                 raise ValidationError(f"TcnEstimator.fit: session {session.metadata.session_id!r} has no labels")
             Estimator.check_compatible(self, session.imu)
+            self.check_training_session(session)
             units.add(session.imu.select(self._channels).units)
             conventions.add(session.imu.frame_convention)
             for name in self._outputs:
@@ -423,15 +425,22 @@ class TcnEstimator(Estimator):
     def predict(self, recording: ImuRecording) -> JointAngles:
         network = self._require_fitted()
         self.check_compatible(recording)
+        self.check_input(recording, "predict")
         x = torch.from_numpy(np.array(recording.select(self._channels).values.T, order="C"))[None]
         with torch.no_grad():
             values = network(x)[0].T.numpy()
         return self._angles(np.array(values), recording, definition="tcn")
 
-    def reset(self) -> None:
+    def _reset_history(self) -> None:
         self._state = None
 
-    def step(self, values: np.ndarray) -> np.ndarray:
+    def reset(self) -> None:
+        self._reset_history()
+        self._forget_stream()
+
+    def step(self, values: np.ndarray, time: float | None = None) -> np.ndarray:
+        """One sample (C,) of ``input_channels`` → the newest estimate; ``time`` (s), if given, is checked
+        for gaps (a gap resets the history: see :mod:`hipkin_plugins.estimators.guarded`)."""
         network = self._require_fitted()
         sample = np.asarray(values, dtype=np.float64)
         if sample.shape != (len(self._channels),) or not np.isfinite(sample).all():
@@ -439,6 +448,7 @@ class TcnEstimator(Estimator):
                 f"TcnEstimator.step: expected {len(self._channels)} finite values in the order of "
                 f"input_channels, found shape {sample.shape}"
             )
+        self._admit(sample, time)
         if self._state is None:
             self._state = network.initial_state()
         out, self._state = network.step(torch.from_numpy(sample.copy()), self._state)
