@@ -84,13 +84,24 @@ def refine_dark_udp(locations: np.ndarray, heatmaps: np.ndarray, kernel: int = B
     return out
 
 
-def decode(heatmaps: np.ndarray, kernel: int = BLUR_KERNEL) -> tuple[np.ndarray, np.ndarray]:
-    """Keypoints (N, K, 2) in heatmap pixels and scores (N, K) = the heatmap maxima (not clipped)."""
+def decode(
+    heatmaps: np.ndarray, kernel: int = BLUR_KERNEL, *, max_step: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Keypoints (N, K, 2) in heatmap pixels and scores (N, K) = the heatmap maxima (not clipped).
+
+    ``max_step=None`` is mmpose exactly. With a number, a Newton step longer than that (heatmap pixels,
+    on either axis) is not taken and the keypoint stays at the argmax: such a step means the argmax is
+    no smooth peak's top (a trained model's sigma-2 peaks move it under half a pixel), and its length
+    then says nothing about where the keypoint is."""
     heatmaps = np.asarray(heatmaps, dtype=np.float32)
     if heatmaps.ndim != 4:
         raise ValueError(f"ViTPose decode: expected heatmaps (N, K, H, W), found shape {heatmaps.shape}")
     locations, scores = heatmap_maximum(heatmaps)
-    return refine_dark_udp(locations, heatmaps, kernel), scores
+    refined = refine_dark_udp(locations, heatmaps, kernel)
+    if max_step is not None:
+        wild = ~(np.abs(refined - locations) <= max_step).all(axis=-1)
+        refined[wild] = locations[wild]
+    return refined, scores
 
 
 def flip_back(heatmaps: np.ndarray, flip_indices: Sequence[int] = COCO_FLIP_INDICES) -> np.ndarray:

@@ -7,8 +7,9 @@ their mirror images, so ``2 x batch`` inputs). Heatmaps are decoded as mmpose 1.
 (:mod:`.vitpose_decode`) and mapped back to the frame. Three deliberate differences from mmpose's
 output, all at the edges:
 
-- a Newton (DARK) step that leaves the heatmap — a maximum on its border or a flat top, where the
-  expansion means nothing — stops at the heatmap's edge, so a keypoint never lies outside its crop;
+- a Newton (DARK) step longer than one heatmap pixel (:data:`MAX_STEP`) is not taken — the argmax is
+  then no smooth peak's top (a maximum on the border, a flat or noisy map), where the expansion means
+  nothing — and a step across the heatmap's edge stops there, so a keypoint never lies outside its crop;
 - scores (the heatmap maxima) are clipped to [0, 1];
 - a box that is not finite, is under one pixel wide or high, or lies wholly outside the frame gives NaN
   keypoints with score 0 (mmpose would run the network on a black crop). A box partly outside the frame
@@ -35,6 +36,8 @@ from hipkin_plugins.pose2d.vitpose_arch import SIZES, VitPoseArchitecture
 #: ``weights=RANDOM``: reproducible random weights (``seed``) — for benchmarks and tests; the keypoints
 #: they give mean nothing.
 RANDOM = "random"
+#: Longest DARK step taken (heatmap pixels); see the module's notes.
+MAX_STEP = 1.0
 
 
 def default_weights(size: str) -> str:
@@ -166,7 +169,7 @@ class VitPoseStage(Pose2D):
             return out
         crops = np.stack([vitpose_preprocess.warp(checked[i], crop) for i, _, crop in jobs])
         heatmaps = self.heatmaps(vitpose_preprocess.normalise(crops))
-        xy, scores = vitpose_decode.decode(heatmaps)
+        xy, scores = vitpose_decode.decode(heatmaps, max_step=MAX_STEP)
         rows, cols = heatmaps.shape[2:]
         xy = np.clip(xy, 0.0, [cols - 1, rows - 1])
         for (i, n, crop), points, score in zip(jobs, xy, scores):
