@@ -14,7 +14,7 @@ emulator's fake buses), "inference" the estimator's ``step``, "output" the UDP s
 row to the writer thread; "logging" is the writer thread's CPU time per row (formatting, write, fsync).
 CPU share = the run process's CPU time (all threads) over wall time, during the loop.
 
-    python benchmarks/realtime.py [--minutes 10] [--source NAME] [--suit FILE] [--model DIR]
+    python benchmarks/realtime.py [--minutes 10] [--source NAME] [--suit FILE] [--model DIR] [--fifo 50]
 """
 
 from __future__ import annotations
@@ -102,6 +102,9 @@ def main() -> None:
     parser.add_argument("--source", default=None, help="sensor source (default: icm20948-emulated, else simulated)")
     parser.add_argument("--suit", type=Path, default=ROOT / "examples" / "suit.toml", help="suit file (emulated)")
     parser.add_argument("--model", type=Path, default=None, help="an ONNX export folder (default: random weights)")
+    parser.add_argument(
+        "--fifo", type=int, default=None, metavar="PRIORITY", help="run hipkin run under chrt -f PRIORITY (SCHED_FIFO)"
+    )
     args = parser.parse_args()
 
     from hipkin_core.realtime_log import estimates
@@ -114,6 +117,8 @@ def main() -> None:
         folder = Path(tmp)
         model = args.model or _export(folder)
         command = [sys.executable, "-m", "hipkin_core.cli", "run", "--model", str(model), "--source", source]
+        if args.fifo is not None:  # real-time scheduling, as on a Pi set up for the suit (needs CAP_SYS_NICE)
+            command = ["chrt", "-f", str(args.fifo), *command]
         if source.startswith("icm20948"):
             command += ["--suit", str(args.suit)]
         else:
@@ -128,7 +133,8 @@ def main() -> None:
         command += ["--duration", str(args.minutes * 60), "--log", str(folder / "log"), "--run-id", "bench"]
         command += ["--udp", f"127.0.0.1:{receiver.getsockname()[1]}", "--summary-json", str(summary_path)]
         command += ["--stats-every", "60"]
-        print(f"source: {source}; outputs: durable log + UDP; {args.minutes:g} min at the model's rate")
+        policy = f"SCHED_FIFO priority {args.fifo}" if args.fifo is not None else "default scheduling"
+        print(f"source: {source}; outputs: durable log + UDP; {args.minutes:g} min at the model's rate; {policy}")
         started = time.perf_counter()
         result = subprocess.run(command, capture_output=True, text=True)
         wall = time.perf_counter() - started

@@ -396,3 +396,24 @@ def test_the_summary_carries_the_sources_health_report():
     }
     assert "sensor left_thigh: state lost, fresh 0, last_error OSError: NACK" in summary.lines()
     assert summary.stop_reason == "ticks" and summary.rows == 6
+
+
+def test_stdout_output_prints_lines_and_survives_a_closed_pipe(capsys):
+    import io
+
+    from hipkin_core.realtime_outputs import StdoutOutput
+
+    stream = io.StringIO()
+    out = StdoutOutput(stream)
+    run_loop(ListSource(walk(3)), outputs=[out])
+    lines = stream.getvalue().splitlines()
+    assert lines[0].split() == ["time", "seq", "valid", "warmup", *ANGLE_NAMES] and len(lines) == 4
+    assert lines[2].split()[:4] == ["0.02", "1", "true", "true"]
+
+    class Closed(io.StringIO):
+        def write(self, text):
+            raise BrokenPipeError(32, "Broken pipe")
+
+    _, summary = run_loop(ListSource(walk(3)), outputs=[StdoutOutput(Closed())])
+    assert summary.rows == 3  # the run goes on without that output
+    assert capsys.readouterr().err.count("standard output closed") == 1
