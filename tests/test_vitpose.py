@@ -151,7 +151,7 @@ def test_flip_test_on_and_off_with_random_weights(frame):
     boxes = np.array([[40.0, 30.0, 60.0, 104.0]])
     inputs = pre.normalise(pre.warp(frame, pre.center_scale(boxes[0]))[None])
     model = SMALL.model
-    from hipkin_plugins.pose2d.vitpose_model import run_heatmaps
+    from hipkin_plugins.pose2d.vitpose_model import forward_heatmaps, run_heatmaps
 
     np.testing.assert_allclose(SMALL.heatmaps(inputs), run_heatmaps(model, inputs), atol=1e-5)
     flipping = VitPoseSmall(weights="random", seed=1)
@@ -159,4 +159,5 @@ def test_flip_test_on_and_off_with_random_weights(frame):
     flipping._model = model  # the same random weights (seed 1), built once
     flipped = flipping.heatmaps(inputs)
     np.testing.assert_allclose(flipped, dec.flip_test(lambda x: run_heatmaps(model, x), inputs), atol=1e-5)
+    np.testing.assert_allclose(forward_heatmaps(model, inputs, flip_test=True), flipped, atol=1e-5)
     assert np.abs(flipped - SMALL.heatmaps(inputs)).max() > 1e-2

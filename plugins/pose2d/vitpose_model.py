@@ -210,4 +210,14 @@ def run_heatmaps(model: VitPose, inputs: object) -> object:
     return out.float().cpu().numpy()
 
 
-__all__ = ["VitPose", "build_model", "parameter_count", "random_init", "run_heatmaps"]
+def forward_heatmaps(model: VitPose, inputs: object, *, flip_test: bool = False) -> object:
+    """Heatmaps of normalised crops, with mmpose's flip test when ``flip_test`` (the crops and their
+    mirror images in one call, the mirrored half flipped back and averaged in)."""
+    from hipkin_plugins.pose2d.vitpose_decode import flip_test as flipped
+
+    if not flip_test:
+        return run_heatmaps(model, inputs)
+    return flipped(lambda batch: run_heatmaps(model, batch), inputs)  # type: ignore[arg-type, return-value]
+
+
+__all__ = ["VitPose", "build_model", "forward_heatmaps", "parameter_count", "random_init", "run_heatmaps"]
