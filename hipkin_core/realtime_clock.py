@@ -5,9 +5,9 @@ Both hand the loop one :class:`Tick` per sample period, on the **monotonic** clo
 
 :class:`IntervalClock` — tick ``k`` is due at ``start + k · period``, computed from the start, never
 from the previous wake-up, so a late wake-up does not push later ticks back (no drift). When an
-iteration runs past the start of one or more whole later periods, those ticks are **skipped** (counted
-in :attr:`Tick.skipped`, never run late one after another to "catch up"): the loop resumes at the tick
-whose period it is in.
+iteration runs past — or the process, asleep, is not scheduled until after — the end of one or more
+whole periods, those ticks are **skipped** (counted in :attr:`Tick.skipped`, never run late one after
+another to "catch up"): the loop resumes at the tick whose period it is in.
 
 :class:`TriggerClock` — a tick per edge of an external trigger (the motion-capture box's 50 Hz pulse
 on a GPIO line, :class:`~hipkin_core.realtime_gpio.GpioTrigger`, or :class:`ManualTrigger` in tests).
@@ -118,18 +118,17 @@ class IntervalClock(Clock):
             self._start = now
         index = self._next
         due = self._start + index * self.period_ns
-        skipped = 0
-        if now >= due + self.period_ns:  # whole periods have gone by: resume in the current one
-            current = (now - self._start) // self.period_ns
-            skipped = int(current - index)
-            index = int(current)
-            due = self._start + index * self.period_ns
-        while now < due:
+        while True:
+            if now >= due + self.period_ns:  # whole periods have gone by (also while asleep): resume in the current one
+                index = int((now - self._start) // self.period_ns)
+                due = self._start + index * self.period_ns
+            if now >= due:
+                break
             self._sleep(due - now)
             now = self._now()
             if stop():
                 return None
-        self._next = index + 1
+        skipped, self._next = index - self._next, index + 1
         return Tick(index, due, due + self.period_ns, skipped, now)
 
 

@@ -89,6 +89,16 @@ def test_whole_periods_missed_are_skipped_never_caught_up_in_a_burst():
     assert following.woke_ns == first.time_ns + 4 * P  # slept to its time: no back-to-back catch-up
 
 
+def test_a_sleep_that_overshoots_whole_periods_skips_them_too():
+    fake = FakeTime()
+    clock = _clock(fake)
+    first = clock.next_tick(never)
+    fake.overshoot = lambda: 2 * P + P // 2  # the process is not scheduled for 50 ms
+    resumed = clock.next_tick(never)
+    assert (resumed.index, resumed.skipped) == (3, 2)  # ticks 1 and 2 passed while asleep: not run late
+    assert resumed.time_ns == first.time_ns + 3 * P and resumed.woke_ns - resumed.time_ns == P // 2
+
+
 def test_stop_ends_the_wait():
     fake = FakeTime()
     clock = _clock(fake)
