@@ -147,6 +147,18 @@ def test_state_dict_wrapper_and_module_prefix_are_accepted(tmp_path):
     np.testing.assert_allclose(run_heatmaps(loaded, crops), run_heatmaps(model, crops), atol=1e-6, rtol=0)
 
 
+@pytest.mark.parametrize("legacy", [False, True])
+def test_mmengine_meta_with_numpy_arrays_loads_but_other_objects_do_not(tmp_path, legacy):
+    model = build_model(TINY, seed=2)
+    meta = {"dataset_meta": {"sigmas": np.array([0.026, 0.025], np.float32), "weight": np.float64(1.5)}}
+    path = tmp_path / "published.pth"  # publish_model writes the legacy (non-zip) format
+    torch.save({"meta": meta, "state_dict": model.state_dict()}, path, _use_new_zipfile_serialization=not legacy)
+    assert set(ckpt.read_checkpoint(path)) == set(model.state_dict())
+    torch.save({"meta": {"sampler": np.random.RandomState(0)}, "state_dict": model.state_dict()}, path)
+    with pytest.raises(ValidationError, match="refused by safe loading"):
+        ckpt.read_checkpoint(path)
+
+
 def test_missing_batchnorm_counters_are_tolerated():
     model = random_init(build_model(TINY), seed=2)
     state = {k: v for k, v in ckpt.in_layout(model, ckpt.ORIGINAL).items() if not k.endswith("num_batches_tracked")}

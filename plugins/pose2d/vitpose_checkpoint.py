@@ -97,9 +97,35 @@ def unwrap(checkpoint: Any, source: str = "checkpoint") -> StateDict:
     return out
 
 
+def numpy_array_globals() -> list[Any]:
+    """What ``torch.load(weights_only=True)`` must be allowed to rebuild numpy arrays and scalars — no
+    other objects. mmengine checkpoints keep the dataset's metainfo under ``meta`` (COCO's keypoint
+    sigmas, colours, joint weights: numpy arrays), which OpenMMLab's ``publish_model`` keeps. Alias
+    names cover files written with numpy 1.x (``numpy.core``)."""
+    import numpy
+
+    try:
+        from numpy._core import multiarray
+    except ImportError:  # numpy < 2
+        from numpy.core import multiarray  # type: ignore[no-redef]
+
+    kinds = (numpy.float16, numpy.float32, numpy.float64, numpy.int8, numpy.int16, numpy.int32, numpy.int64)
+    kinds += (numpy.uint8, numpy.uint16, numpy.uint32, numpy.uint64, numpy.bool_, numpy.str_)
+    return [
+        multiarray._reconstruct,
+        multiarray.scalar,
+        numpy.ndarray,
+        numpy.dtype,
+        *(type(numpy.dtype(kind)) for kind in kinds),
+        (multiarray._reconstruct, "numpy.core.multiarray._reconstruct"),
+        (multiarray.scalar, "numpy.core.multiarray.scalar"),
+    ]
+
+
 def read_checkpoint(path: str | Path) -> StateDict:
-    """A ViTPose checkpoint file's state dict (safe loading: tensors only)."""
-    return unwrap(safe_torch_load(path), str(path))
+    """A ViTPose checkpoint file's state dict (safe loading: tensors, containers, primitives and the numpy
+    arrays of mmengine's ``meta``; nothing else is unpickled)."""
+    return unwrap(safe_torch_load(path, allow=numpy_array_globals()), str(path))
 
 
 def detect_layout(state: Mapping[str, Any], source: str = "checkpoint") -> str:
@@ -289,6 +315,7 @@ __all__ = [
     "infer_architecture",
     "load_mmpose_state_dict",
     "load_weights",
+    "numpy_array_globals",
     "problems",
     "read_checkpoint",
     "save_checkpoint",
