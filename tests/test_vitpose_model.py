@@ -218,3 +218,50 @@ def test_random_weights_are_reproducible_and_leave_the_global_generator_alone():
     c = build_model(TINY, seed=8).state_dict()
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert not torch.equal(a["backbone.layers.0.attn.qkv.weight"], c["backbone.layers.0.attn.qkv.weight"])
+
+
+def _repository_forward(state: dict, x: torch.Tensor, heads: int) -> torch.Tensor:
+    """The ViTPose repository's forward (``ViT.forward_features`` + ``TopdownHeatmapSimpleHead``), written
+    out in functional torch from its original-layout state dict: an independent reference."""
+    import torch.nn.functional as F
+
+    def ln(t, name):
+        return F.layer_norm(t, t.shape[-1:], state[f"{name}.weight"], state[f"{name}.bias"], eps=1e-6)
+
+    def fc(t, name):
+        return F.linear(t, state[f"{name}.weight"], state[f"{name}.bias"])
+
+    p = F.conv2d(x, state["backbone.patch_embed.proj.weight"], state["backbone.patch_embed.proj.bias"], 16, 2)
+    batch, dim, rows, cols = p.shape
+    t = p.flatten(2).transpose(1, 2)
+    pos = state["backbone.pos_embed"]
+    t = t + pos[:, 1:] + pos[:, :1]
+    depth = len({k.split(".")[2] for k in state if k.startswith("backbone.blocks.")})
+    for i in range(depth):
+        block = f"backbone.blocks.{i}"
+        qkv = fc(ln(t, f"{block}.norm1"), f"{block}.attn.qkv").reshape(batch, -1, 3, heads, dim // heads)
+        q, k, v = qkv.permute(2, 0, 3, 1, 4)
+        attention = ((q * (dim // heads) ** -0.5) @ k.transpose(-2, -1)).softmax(dim=-1)
+        t = t + fc((attention @ v).transpose(1, 2).reshape(batch, -1, dim), f"{block}.attn.proj")
+        t = t + fc(F.gelu(fc(ln(t, f"{block}.norm2"), f"{block}.mlp.fc1")), f"{block}.mlp.fc2")
+    out = ln(t, "backbone.last_norm").permute(0, 2, 1).reshape(batch, -1, rows, cols)
+    for conv, norm in ((0, 1), (3, 4)):
+        head = "keypoint_head.deconv_layers"
+        out = F.conv_transpose2d(out, state[f"{head}.{conv}.weight"], stride=2, padding=1)
+        bn = {key: state[f"{head}.{norm}.{key}"] for key in ("weight", "bias", "running_mean", "running_var")}
+        out = F.relu(F.batch_norm(out, bn["running_mean"], bn["running_var"], bn["weight"], bn["bias"], False))
+    return F.conv2d(out, state["keypoint_head.final_layer.weight"], state["keypoint_head.final_layer.bias"])
+
+
+def test_native_model_computes_what_the_vitpose_repository_computes():
+    arch = VitPoseArchitecture(embed_dim=48, depth=2, heads=4, deconv_channels=16)
+    state = ckpt.in_layout(build_model(arch, seed=4), ckpt.ORIGINAL)
+    generator = torch.Generator().manual_seed(0)
+    state["backbone.pos_embed"] = torch.randn(1, 193, 48, generator=generator) * 0.5  # a class entry that matters
+    for name in ("running_mean", "running_var"):  # BatchNorm statistics that matter
+        for index in (1, 4):
+            state[f"keypoint_head.deconv_layers.{index}.{name}"] = torch.rand(16, generator=generator) + 0.5
+    crops = torch.from_numpy(_crops(2))
+    expected = _repository_forward(state, crops, heads=4)
+    found = run_heatmaps(ckpt.load_weights(build_model(arch, seed=None), state), crops.numpy())
+    np.testing.assert_allclose(found, expected.numpy(), atol=1e-5, rtol=1e-4)
