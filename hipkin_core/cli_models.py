@@ -1,19 +1,28 @@
-"""``hipkin train``, ``hipkin evaluate`` and ``hipkin loso``: estimators on datasets."""
+"""``hipkin train``, ``hipkin evaluate``, ``hipkin loso`` and ``hipkin adapt``: estimators on datasets.
+
+Every command checks its inputs and outputs before any work: an existing ``--out`` is refused unless
+``--force`` (outputs are written to a temporary sibling and renamed into place, under a lock file:
+:mod:`hipkin_core.outputs`), numeric options are range-checked, sessions with gaps are refused unless
+``--split-gaps``, and non-finite estimates fail ``evaluate``/``loso`` unless ``--allow-nonfinite``.
+OS errors are one-line messages."""
 
 from __future__ import annotations
 
 import json
+import math
 import time
 import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Optional
 
+import numpy as np
 import typer
 from rich.console import Console
 from rich.table import Table
 
-from hipkin_core.errors import ValidationError
+from hipkin_core.errors import HipkinError, ValidationError
 from hipkin_core.models import training_samples_per_subject
+from hipkin_core.outputs import check_output_file, check_output_folder, output_file, output_folder, reporting_os_errors
 
 console = Console()
 
@@ -31,17 +40,100 @@ LoaderOpt = Annotated[
 ]
 
 
-def load_sessions(path: Path, *, gait: str | None = None, protocol: str | None = None) -> list:
-    from hipkin_core.sessions import read_dataset, read_session
+SplitGapsOpt = Annotated[
+    bool,
+    typer.Option(
+        "--split-gaps",
+        help="Cut sessions with gaps in their time stamps into contiguous segments (default: refuse them).",
+    ),
+]
+ForceOpt = Annotated[bool, typer.Option("--force", help="Replace an existing output.")]
+AllowNonFiniteOpt = Annotated[
+    bool,
+    typer.Option(
+        "--allow-nonfinite",
+        help="Score the finite estimates when some are NaN/inf (they are counted); default: fail.",
+    ),
+]
 
-    sessions = list(read_dataset(path)) if path.is_dir() else [read_session(path)]
+
+def load_sessions(
+    path: Path, *, gait: str | None = None, protocol: str | None = None, split_gaps: bool = False
+) -> list:
+    """The sessions of a dataset folder or one session file, filtered; with ``split_gaps`` each session
+    is cut into its contiguous segments (:func:`~hipkin_core.timebase.split_at_gaps`). Sessions without
+    rows are refused."""
+    from hipkin_core.sessions import read_dataset, read_session
+    from hipkin_core.timebase import split_at_gaps
+
+    if not path.exists():
+        raise ValidationError(f"{path}: no such dataset folder or session file")
+    if path.is_dir():
+        sessions = list(read_dataset(path, allow_gaps=split_gaps))
+    else:
+        sessions = [read_session(path, allow_gaps=split_gaps)]
+    if split_gaps:
+        sessions = [part for s in sessions for part in split_at_gaps(s)]
     if gait:
         sessions = [s for s in sessions if s.metadata.gait.upper() == gait.upper()]
     if protocol:
         sessions = [s for s in sessions if s.metadata.protocol == protocol]
     if not sessions:
         raise ValidationError(f"{path}: no sessions match gait={gait!r} protocol={protocol!r}")
+    empty = [s.metadata.session_id for s in sessions if len(s.imu) == 0]
+    if empty:
+        raise ValidationError(f"{path}: sessions {empty} hold no samples; expected at least one row each")
     return sessions
+
+
+def _labelled(sessions: list, path: Path, what: str) -> list:
+    labelled = [s for s in sessions if s.labels is not None]
+    if not labelled:
+        raise ValidationError(f"{path}: none of the {len(sessions)} sessions has labels; {what} needs labelled ones")
+    return labelled
+
+
+def count_nonfinite(evaluation: Any) -> tuple[int, int, list[str]]:
+    """Non-finite estimate values, all estimate values, and the sessions that hold some."""
+    bad, total, where = 0, 0, []
+    for session, estimate in zip(evaluation.sessions, evaluation.estimates):
+        count = int((~np.isfinite(estimate.values)).sum())
+        bad, total = bad + count, total + estimate.values.size
+        if count:
+            where.append(session.metadata.session_id)
+    return bad, total, where
+
+
+def check_finite(evaluation: Any, allow: bool) -> int:
+    """Refuse (unless ``allow``) an evaluation whose estimates hold NaN/inf: the scores would leave them
+    out silently. Returns their count."""
+    bad, total, where = count_nonfinite(evaluation)
+    if bad and not allow:
+        raise HipkinError(
+            f"{evaluation.name}: {bad} of {total} estimates are not finite (NaN/inf) in sessions {where}; the "
+            f"scores would leave them out — pass --allow-nonfinite to score the finite ones (they are counted)"
+        )
+    if bad:
+        console.print(
+            f"[yellow]{bad} of {total} estimates are not finite (sessions {where}); left out of the scores[/]"
+        )
+    return bad
+
+
+def check_ratio(ratio: float, option: str = "--ratio") -> float:
+    if not (math.isfinite(ratio) and 0 < ratio <= 1):
+        raise ValidationError(f"{option}: found {ratio!r}, expected a number in (0, 1]")
+    return ratio
+
+
+def _write_report(evaluations: list, out: Path, folder: Path, title: str, nonfinite: int) -> None:
+    from hipkin_core.evaluation import write_report
+
+    write_report(evaluations, folder, title=title)
+    if nonfinite:
+        with open(folder / "summary.md", "a") as handle:
+            handle.write(f"\n{nonfinite} non-finite estimates (NaN/inf) were left out of these scores.\n")
+    console.print(f"report written to {out}")
 
 
 def estimator_params(config: Path | None, settings: list[str] | None, *, table: str = "estimator") -> dict[str, Any]:
@@ -104,6 +196,7 @@ def _print_summary(evaluations) -> None:
     console.print(table)
 
 
+@reporting_os_errors
 def train(
     data: DataArg,
     out: Annotated[Path, typer.Option(help="Model file to write.")],
@@ -113,16 +206,20 @@ def train(
     config: ConfigOpt = None,
     set_: SetOpt = None,
     epochs: EpochsOpt = None,
+    split_gaps: SplitGapsOpt = False,
+    force: ForceOpt = False,
 ) -> None:
     """Train an estimator on the labelled sessions of a dataset and save the model file."""
-    sessions = [s for s in load_sessions(data, gait=gait, protocol=protocol) if s.labels is not None]
-    model = build_stage("estimator", estimator, estimator_params(config, set_), epochs)
-    started = time.perf_counter()
-    model.fit(sessions)
-    model.save(out)
+    with output_file(out, force=force, what="model file") as tmp:
+        sessions = _labelled(load_sessions(data, gait=gait, protocol=protocol, split_gaps=split_gaps), data, "train")
+        model = build_stage("estimator", estimator, estimator_params(config, set_), epochs)
+        started = time.perf_counter()
+        model.fit(sessions)
+        model.save(tmp)
     console.print(f"trained {estimator} on {len(sessions)} sessions in {time.perf_counter() - started:.1f} s -> {out}")
 
 
+@reporting_os_errors
 def evaluate_command(
     model_path: Annotated[Path, typer.Argument(metavar="MODEL", help="A model file.")],
     data: DataArg,
@@ -130,18 +227,27 @@ def evaluate_command(
     gait: Annotated[Optional[str], typer.Option(help="Only sessions of this gait.")] = None,
     protocol: Annotated[Optional[str], typer.Option(help="Only sessions of this protocol.")] = None,
     estimator: LoaderOpt = None,
+    split_gaps: SplitGapsOpt = False,
+    allow_nonfinite: AllowNonFiniteOpt = False,
+    force: ForceOpt = False,
 ) -> None:
     """Score a model on every labelled session: RMSE per joint and speed interval, peak error, lag."""
-    from hipkin_core.evaluation import evaluate, write_report
+    from hipkin_core.evaluation import evaluate
     from hipkin_core.models import load_estimator
 
+    if out is not None:
+        check_output_folder(out, force=force)
     model = load_estimator(model_path, estimator=estimator)
-    evaluation = evaluate(model, load_sessions(data, gait=gait, protocol=protocol), name=model_path.stem)
+    sessions = _labelled(load_sessions(data, gait=gait, protocol=protocol, split_gaps=split_gaps), data, "evaluate")
+    evaluation = evaluate(model, sessions, name=model_path.stem)
+    nonfinite = check_finite(evaluation, allow_nonfinite)
     _print_summary([evaluation])
     if out is not None:
-        console.print(f"report written to {write_report([evaluation], out, title=f'{model_path.name} on {data}')}")
+        with output_folder(out, force=force, what="report folder") as folder:
+            _write_report([evaluation], out, folder, f"{model_path.name} on {data}", nonfinite)
 
 
+@reporting_os_errors
 def loso(
     data: DataArg,
     estimator: EstimatorOpt = "tcn",
@@ -152,15 +258,30 @@ def loso(
     config: ConfigOpt = None,
     set_: SetOpt = None,
     epochs: EpochsOpt = None,
+    split_gaps: SplitGapsOpt = False,
+    allow_nonfinite: AllowNonFiniteOpt = False,
+    force: ForceOpt = False,
 ) -> None:
     """Leave-one-subject-out: train on every other subject, test on the held-out one, for each subject."""
-    from hipkin_core.evaluation import leave_one_subject_out, write_report
+    from hipkin_core.evaluation import leave_one_subject_out
 
-    sessions = load_sessions(data, gait=gait)
-    train_sessions = [s for s in sessions if s.metadata.protocol == train_protocol and s.labels is not None]
-    test_sessions = [s for s in sessions if s.metadata.protocol == test_protocol and s.labels is not None]
+    if out is not None:
+        check_output_folder(out, force=force)
     params = estimator_params(config, set_)
     build_stage("estimator", estimator, params, epochs)  # refuse bad parameters before the first fold
+    sessions = load_sessions(data, gait=gait, split_gaps=split_gaps)
+    train_sessions = [s for s in sessions if s.metadata.protocol == train_protocol and s.labels is not None]
+    test_sessions = [s for s in sessions if s.metadata.protocol == test_protocol and s.labels is not None]
+    protocols = sorted({s.metadata.protocol for s in sessions if s.labels is not None})
+    for option, value, chosen in (
+        ("--train-protocol", train_protocol, train_sessions),
+        ("--test-protocol", test_protocol, test_sessions),
+    ):
+        if not chosen:
+            raise ValidationError(
+                f"{option} {value!r}: no labelled session of {data} has this protocol; its labelled sessions have "
+                f"protocols {protocols}"
+            )
     evaluation = leave_one_subject_out(
         lambda: build_stage("estimator", estimator, params, epochs),
         train_sessions,
@@ -168,11 +289,14 @@ def loso(
         name=f"{estimator} (LOSO)",
         on_fold=lambda subject, _: console.print(f"fold {subject} trained"),
     )
+    nonfinite = check_finite(evaluation, allow_nonfinite)
     _print_summary([evaluation])
     if out is not None:
-        console.print(f"report written to {write_report([evaluation], out, title=f'LOSO {estimator} on {data}')}")
+        with output_folder(out, force=force, what="report folder") as folder:
+            _write_report([evaluation], out, folder, f"LOSO {estimator} on {data}", nonfinite)
 
 
+@reporting_os_errors
 def adapt(
     base_model: Annotated[Path, typer.Argument(metavar="BASE_MODEL", help="The able-bodied model file.")],
     data: DataArg,
@@ -198,11 +322,15 @@ def adapt(
         ),
     ] = None,
     epochs: EpochsOpt = None,
+    split_gaps: SplitGapsOpt = False,
+    force: ForceOpt = False,
 ) -> None:
     """Personalise a model: pick whole labelled gait cycles per speed from DATA and adapt BASE_MODEL."""
     from hipkin_core.cycles import keep_labels_in, labelled_samples, select_cycles
     from hipkin_core.models import load_estimator
 
+    check_ratio(ratio)
+    check_output_file(out, force=force)
     base = load_estimator(base_model, estimator=estimator)
     per_subject = training_samples_per_subject(base)
     if not per_subject:
@@ -210,13 +338,18 @@ def adapt(
             f"{base_model}: the model's header records no training samples per subject "
             "(provenance), which the ratio is relative to"
         )
-    sessions = [s for s in load_sessions(data) if s.labels is not None]
-    cycles = select_cycles(sessions, budget_samples=int(round(ratio * per_subject)))
-    small = [keep_labels_in(s, cycles) for s in sessions if any(c.session_id == s.metadata.session_id for c in cycles)]
+    sessions = _labelled(load_sessions(data, split_gaps=split_gaps), data, "adapt")
     stage = build_stage("adapter", adapter, estimator_params(config, set_, table="adapter"), epochs)
-    started = time.perf_counter()
-    adapted = stage.adapt(base, small)
-    adapted.save(out)
+    with output_file(out, force=force, what="model file") as tmp:
+        cycles = select_cycles(sessions, budget_samples=int(round(ratio * per_subject)))
+        if not cycles:
+            raise ValidationError(f"{data}: no whole labelled gait cycle found to adapt with (--ratio {ratio:g})")
+        small = [
+            keep_labels_in(s, cycles) for s in sessions if any(c.session_id == s.metadata.session_id for c in cycles)
+        ]
+        started = time.perf_counter()
+        adapted = stage.adapt(base, small)
+        adapted.save(tmp)
     console.print(
         f"adapted with {len(cycles)} cycles ({labelled_samples(small)} labelled samples, ratio "
         f"{labelled_samples(small) / per_subject:.3f}) in {time.perf_counter() - started:.1f} s -> {out}"

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 
 class HipkinError(Exception):
     """Base class of every error hipkin raises on purpose (the CLI prints these without a traceback)."""
@@ -25,3 +27,14 @@ class PluginLoadError(HipkinError, ImportError):
 
 class ModelMismatchError(HipkinError, ValueError):
     """A model file does not match the sensor data it is asked to process."""
+
+
+def pydantic_message(where: str, error: Any) -> str:
+    """One line from a ``pydantic.ValidationError``: ``where: field: message (found ...); ...``."""
+    parts = []
+    for item in error.errors():
+        loc = ".".join(str(p) for p in item.get("loc", ())) or "(root)"
+        found = item.get("input")
+        shown = "" if isinstance(found, dict) else f" (found {found!r})"
+        parts.append(f"{loc}: {item.get('msg')}{shown}")
+    return f"{where}: " + "; ".join(parts)

@@ -34,7 +34,7 @@ def load_estimator(path: str | Path, *, estimator: str | None = None, registry: 
     registry = get_registry() if registry is None else registry
     if estimator:
         spec = registry.spec(StageKind.ESTIMATOR, estimator)
-        return _estimator_class(spec).load(path)
+        return _load(_estimator_class(spec), spec, path)
     specs = registry.list(StageKind.ESTIMATOR)
     matching = [s for s in specs if spec_reads(s, path)]
     undeclared = [s for s in specs if spec_reads(s, path) is None]
@@ -44,15 +44,48 @@ def load_estimator(path: str | Path, *, estimator: str | None = None, registry: 
             tried.append(f"{spec.name} (needs {', '.join(spec.missing_requirements())})")
             continue
         cls = _estimator_class(spec)
-        if cls.can_load(path):
-            return cls.load(path)
-        tried.append(spec.name)
+        if _can_load(cls, path):
+            return _load(cls, spec, path)
+        tried.append(spec.name + (_why_not(cls, spec, path) if spec in matching else ""))
     skipped = [s.name for s in specs if spec_reads(s, path) is False]
     patterns = ", ".join(p for s in specs if s.name in skipped for p in s.reads)
     note = f"; not {', '.join(skipped)} (their files are {patterns})" if skipped else ""
     raise HipkinError(
         f"{path}: no installed estimator recognises this model file (tried {', '.join(tried) or 'none'}{note})"
     )
+
+
+def _can_load(cls: type[Estimator], path: Path) -> bool:
+    """``cls.can_load(path)``, which must never raise: a plugin's that does counts as "not mine"."""
+    try:
+        return bool(cls.can_load(path))
+    except Exception:  # noqa: BLE001 - a damaged file must not stop auto-detection
+        return False
+
+
+def _why_not(cls: type[Estimator], spec: StageSpec, path: Path) -> str:
+    """Why a plugin whose file pattern matches does not read ``path`` (its loader's own message)."""
+    try:
+        _load(cls, spec, path)
+    except HipkinError as exc:
+        return f": {exc}"
+    return ""
+
+
+def _load(cls: type[Estimator], spec: StageSpec, path: Path) -> Estimator:
+    """``cls.load(path)`` with any failure that is not already a one-line hipkin error made one."""
+    try:
+        return cls.load(path)
+    except HipkinError:
+        raise
+    except OSError as exc:
+        raise ValidationError(f"{path}: cannot read the model ({exc.strerror or type(exc).__name__})") from None
+    except Exception as exc:  # noqa: BLE001 - a damaged model file is a user error, not a crash
+        text = str(exc).strip()
+        first = text.splitlines()[0] if text else ""
+        raise ValidationError(
+            f"{path}: not a readable {spec.name} model ({type(exc).__name__}: {first[:200]})"
+        ) from None
 
 
 def _estimator_class(spec: StageSpec) -> type[Estimator]:

@@ -53,21 +53,29 @@ def test_sidecar_records_block_checksums(long_session):
     assert raw["version"] == 2 and raw["block_rows"] == 500 and len(raw["block_sha256"]) == 3
 
 
-@pytest.mark.parametrize("line", [5, 400, 700])
+@pytest.mark.parametrize("line", [5, 400, 700, 1050])
 def test_edit_before_a_truncated_last_line_is_still_detected(long_session, line):
     _, csv_path, _ = long_session
     _edit_line(csv_path, line)
     _cut_last_line(csv_path)
-    with pytest.raises(ValidationError, match=r"lines \d+-\d+ \(block \d.*sha256 .* does not match"):
+    with pytest.raises(ValidationError, match=r"lines \d+-\d+ \((block \d|the last block).*sha256 .* does not match"):
         read_session(csv_path)
 
 
-def test_edit_in_the_unprotected_tail_is_reported_as_unverified(long_session):
+def test_every_row_before_a_cut_last_line_is_verified(long_session):
     session, csv_path, _ = long_session
     _cut_last_line(csv_path)
-    with pytest.warns(UserWarning, match=r"rows 1001-1099 \(lines 1002-1100\) have no checksum yet; rows 1-1000 match"):
+    with pytest.warns(UserWarning, match=r"1099 rows read, all 1099 rows match their block checksums"):
         back = read_session(csv_path)
     np.testing.assert_array_equal(back.imu.values, session.imu.values[:1099])
+
+
+def test_rows_beyond_the_checksums_of_a_file_cut_deeper_are_reported_unverified(long_session):
+    _, csv_path, _ = long_session
+    data = csv_path.read_bytes()
+    csv_path.write_bytes(data[: len(data) - 3000])  # some 20 rows and part of one gone (an interrupted copy)
+    with pytest.warns(UserWarning, match=r"rows 1001-10\d\d .*have no checksum yet; rows 1-1000 match"):
+        read_session(csv_path)
 
 
 def test_whole_file_edit_names_the_block(long_session):

@@ -27,6 +27,15 @@ def block_digests(rows: list[bytes] | tuple[bytes, ...], block_rows: int) -> lis
     return [hashlib.sha256(b"".join(rows[i : i + block_rows])).hexdigest() for i in range(0, len(rows), block_rows)]
 
 
+def last_block_cut_digest(rows: list[bytes] | tuple[bytes, ...], block_rows: int) -> str | None:
+    """The digest of the last block of ``rows`` without its last row (None without rows): what lets the
+    rows before a cut last line be checked too."""
+    if not rows:
+        return None
+    start = (len(rows) - 1) // block_rows * block_rows
+    return hashlib.sha256(b"".join(rows[start:-1])).hexdigest()
+
+
 def line_ends(data: bytes) -> np.ndarray:
     """Offsets of every ``\\n`` in ``data``."""
     return np.flatnonzero(np.frombuffer(data, dtype=np.uint8) == 10)
@@ -50,6 +59,7 @@ def verify_blocks(
     total_rows: int | None,
     csv_path: Path,
     json_path: Path,
+    last_block_cut: str | None = None,
 ) -> BlockCheck:
     """Check the recorded block digests against the complete rows of ``data``.
 
@@ -70,7 +80,18 @@ def verify_blocks(
                 f"{found} does not match {digest} recorded in {json_path}; the CSV changed after it was written"
             )
         verified = stop_row
+    if last_block_cut is not None and total_rows is not None and complete_rows == total_rows - 1 > 0:
+        start_row = (total_rows - 1) // block_rows * block_rows
+        if verified == start_row:
+            found = hashlib.sha256(data[int(ends[start_row]) + 1 : int(ends[complete_rows]) + 1]).hexdigest()
+            if found != last_block_cut:
+                raise ValidationError(
+                    f"{csv_path}: lines {start_row + 2}-{complete_rows + 1} (the last block before the cut line): "
+                    f"sha256 {found} does not match {last_block_cut} recorded in {json_path}; the CSV changed after "
+                    f"it was written"
+                )
+            verified = complete_rows
     return BlockCheck(verified, max(0, covered - complete_rows))
 
 
-__all__ = ["BLOCK_ROWS", "BlockCheck", "block_digests", "line_ends", "verify_blocks"]
+__all__ = ["BLOCK_ROWS", "BlockCheck", "block_digests", "last_block_cut_digest", "line_ends", "verify_blocks"]

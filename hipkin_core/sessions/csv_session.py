@@ -16,7 +16,7 @@ from hipkin_core.containers import ImuRecording, JointAngles, Session
 from hipkin_core.errors import ValidationError
 from hipkin_core.locks import WriteLock
 from hipkin_core.plausibility import ChannelLimits, SaturationWarning, check_angles, check_values
-from hipkin_core.sessions.blocks import BLOCK_ROWS, block_digests, line_ends, verify_blocks
+from hipkin_core.sessions.blocks import BLOCK_ROWS, block_digests, last_block_cut_digest, line_ends, verify_blocks
 from hipkin_core.sessions.cells import (
     _annotation_column,
     _annotation_dtype,
@@ -121,6 +121,7 @@ def write_session(session: Session, path_stem: PathLike, *, overwrite: bool = Fa
             "complete": True,
             "block_rows": BLOCK_ROWS,
             "block_sha256": tuple(block_digests(lines[1:], BLOCK_ROWS)),
+            "last_block_cut_sha256": last_block_cut_digest(lines[1:], BLOCK_ROWS),
         }
     )
     try:
@@ -368,6 +369,7 @@ def _check_counts(
             total_rows=sidecar.rows if sidecar.complete else None,
             csv_path=csv_path,
             json_path=json_path,
+            last_block_cut=sidecar.last_block_cut_sha256 if sidecar.complete else None,
         )
     if whole:
         if sidecar.sha256 is not None:

@@ -12,7 +12,7 @@ from typing import Any
 import pydantic
 from pydantic import BaseModel
 
-from hipkin_core.errors import ValidationError
+from hipkin_core.errors import ValidationError, pydantic_message
 
 PathLike = str | os.PathLike
 
@@ -28,13 +28,7 @@ def session_paths(path: PathLike) -> tuple[Path, Path]:
 
 
 def _pydantic_message(where: str, error: pydantic.ValidationError) -> str:
-    parts = []
-    for item in error.errors():
-        loc = ".".join(str(p) for p in item.get("loc", ())) or "(root)"
-        found = item.get("input")
-        shown = "" if isinstance(found, dict) else f" (found {found!r})"
-        parts.append(f"{loc}: {item.get('msg')}{shown}")
-    return f"{where}: " + "; ".join(parts)
+    return pydantic_message(where, error)
 
 
 def _fsync_dir(folder: Path) -> None:
@@ -64,7 +58,7 @@ def sweep_temp_siblings(path: Path) -> None:
     except OSError:
         return
     for leftover in leftovers:
-        pid = leftover.name[len(path.name) + 2 : -len(".tmp")]
+        pid = leftover.name[len(path.name) + 2 :].split(".")[0]
         if pid.isdigit() and int(pid) != os.getpid() and not process_alive(int(pid)):
             try:
                 if leftover.is_dir():

@@ -84,12 +84,16 @@ class SessionSidecar(_Schema):
     block_sha256: tuple[str, ...] = Field(
         default=(), description="sha256 of the bytes of each block of block_rows data rows, recorded as written"
     )
+    last_block_cut_sha256: str | None = Field(
+        default=None, description="sha256 of the last block without its last row (checks a file cut in its last line)"
+    )
 
     @pydantic.model_validator(mode="after")
     def _blocks_need_a_size(self) -> SessionSidecar:
         if self.block_sha256 and self.block_rows is None:
             raise ValueError("block_sha256 is given without block_rows")
-        if any(len(d) != 64 or any(c not in "0123456789abcdef" for c in d) for d in self.block_sha256):
+        digests = (*self.block_sha256, *([self.last_block_cut_sha256] if self.last_block_cut_sha256 else []))
+        if any(len(d) != 64 or any(c not in "0123456789abcdef" for c in d) for d in digests):
             raise ValueError("block_sha256: expected 64 lower-case hex digits per block")
         return self
 

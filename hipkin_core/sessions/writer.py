@@ -126,6 +126,7 @@ class SessionWriter:
         self._ann = annotation_specs
         self._hash = hashlib.sha256()
         self._block_hash = hashlib.sha256()
+        self._block_before_last = hashlib.sha256()
         self._blocks: list[str] = []
         self._rows = 0
         self._rows_since_sync = 0
@@ -229,6 +230,7 @@ class SessionWriter:
             cells.append(_format_annotation(value, spec.dtype, spec.name))
         line = _csv_line(cells).encode("utf-8")
         self._write_bytes(line)
+        self._block_before_last = self._block_hash.copy()
         self._block_hash.update(line)
         self._rows += 1
         self._rows_since_sync += 1
@@ -291,6 +293,7 @@ class SessionWriter:
                     "sha256": self._hash.hexdigest(),
                     "complete": True,
                     "block_sha256": tuple(self._blocks),
+                    "last_block_cut_sha256": self._block_before_last.hexdigest() if self._rows else None,
                 }
             )
             _atomic_write(self.sidecar_path, _json_bytes(sidecar))

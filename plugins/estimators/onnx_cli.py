@@ -14,18 +14,25 @@ import typer
 from rich.console import Console
 
 from hipkin_core.errors import HipkinError
+from hipkin_core.outputs import check_output_folder, output_folder, reporting_os_errors
 
 console = Console()
 
 
+@reporting_os_errors
 def export(
     model: Annotated[Path, typer.Argument(metavar="MODEL", help="A TCN model file written by 'hipkin train'.")],
     out: Annotated[
         Path,
         typer.Option(help="Export folder to write (tcn_windowed.onnx, tcn_step.onnx, tcn_step_ring.onnx, model.json)."),
     ],
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing export folder.")] = False,
 ) -> None:
-    """Export a trained TCN to ONNX (windowed + streaming step) and verify it against torch."""
+    """Export a trained TCN to ONNX (windowed + streaming step) and verify it against torch.
+
+    The folder is written beside ``--out`` under a temporary name and moved into place only once the
+    export is verified; an existing folder is refused unless ``--force``, and a second export into the
+    same folder is refused while the first runs (lock file)."""
     try:
         import onnx  # noqa: F401 - checked here so that a missing onnx gets the install hint
 
@@ -35,11 +42,14 @@ def export(
             f"hipkin export needs torch and onnx ({exc}); install them with pip install 'hipkin[train]'"
         ) from None
 
-    result = TcnEstimator.load(model).export_onnx(out)
+    check_output_folder(out, force=force)
+    loaded = TcnEstimator.load(model)
+    with output_folder(out, force=force, what="ONNX export") as folder:
+        result = loaded.export_onnx(folder)
     verification = result.verification or {}
     cases = verification.get("cases", {})
     console.print(
-        f"exported {model} -> {result.folder}/ ({result.windowed.name}, {result.step.name}, "
+        f"exported {model} -> {out}/ ({result.windowed.name}, {result.step.name}, "
         f"{result.ring.name}, {result.metadata.name})"
     )
     for case, diffs in cases.items():

@@ -8,6 +8,7 @@ numbers. Models are saved as a NumPy ``.npz`` with a JSON header and no pickled 
 from __future__ import annotations
 
 import json
+import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -200,7 +201,7 @@ class RidgeEstimator(GuardedInput, Estimator):
         try:
             with np.load(path, allow_pickle=False) as data:
                 return "header" in data.files and json.loads(str(data["header"])).get("format") == FORMAT
-        except (OSError, ValueError, KeyError):
+        except Exception:  # noqa: BLE001 - can_load never raises: a damaged or foreign file is not ours
             return False
 
     @classmethod
@@ -210,8 +211,10 @@ class RidgeEstimator(GuardedInput, Estimator):
                 header = json.loads(str(data["header"]))
                 model_header = str(data["model_header"]) if "model_header" in data.files else None
                 arrays = {k: np.array(data[k]) for k in ("coef", "intercept", "feature_mean", "feature_scale")}
-        except (OSError, KeyError, ValueError) as exc:
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
             raise ValidationError(f"{path}: not a hipkin ridge model ({type(exc).__name__}: {exc})") from None
+        if not isinstance(header, dict):
+            raise ValidationError(f"{path}: not a hipkin ridge model (its header is not a JSON object)")
         if header.get("format") != FORMAT or header.get("format_version") != FORMAT_VERSION:
             raise ValidationError(
                 f"{path}: format {header.get('format')!r} v{header.get('format_version')}, "

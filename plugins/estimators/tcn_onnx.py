@@ -93,6 +93,13 @@ def read_metadata(path: str | Path, *, check_files: bool = True) -> tuple[Path, 
     ]
     if missing:
         raise ValidationError(f"{meta_path}: damaged, lacks {missing}")
+    kinds = {"channels": list, "units": list, "outputs": list, "files": dict, "sha256": dict, "state": dict}
+    wrong = [key for key, kind in kinds.items() if not isinstance(metadata[key], kind)]
+    wrong += [key for key in ("rate_hz", "receptive_field") if not isinstance(metadata[key], (int, float))]
+    if wrong or not all(isinstance(name, str) for name in metadata["files"].values()):
+        raise ValidationError(f"{meta_path}: damaged, wrong types of {wrong or ['files']}")
+    if "size" not in metadata["state"] or len(metadata["units"]) != len(metadata["channels"]):
+        raise ValidationError(f"{meta_path}: damaged, state without size or units not one per channel")
     verification = metadata.get("verification")
     if isinstance(verification, dict) and verification.get("passed") is False:
         raise ValidationError(
@@ -121,8 +128,27 @@ def session_options() -> ort.SessionOptions:
     return options
 
 
-def open_session(path: str | Path) -> ort.InferenceSession:
-    return ort.InferenceSession(str(path), sess_options=session_options(), providers=["CPUExecutionProvider"])
+def open_session(path: str | Path, inputs: dict[str, list] | None = None) -> ort.InferenceSession:
+    """An onnxruntime session of ``path``; with ``inputs`` (name → shape, ``model.json``'s), a graph whose
+    inputs differ (another name, rank or fixed size) is refused naming both shapes."""
+    try:
+        session = ort.InferenceSession(str(path), sess_options=session_options(), providers=["CPUExecutionProvider"])
+    except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own types for damaged graphs
+        text = str(exc).strip().splitlines()
+        raise ValidationError(
+            f"{path}: not a loadable ONNX graph ({type(exc).__name__}: {text[0] if text else ''})"
+        ) from None
+    if inputs:
+        found = {i.name: list(i.shape) for i in session.get_inputs()}
+        for name, shape in inputs.items():
+            have = found.get(name)
+            fixed = [(a, b) for a, b in zip(have or [], shape) if isinstance(a, int) and isinstance(b, int)]
+            if have is None or len(have) != len(shape) or any(a != b for a, b in fixed):
+                raise ValidationError(
+                    f"{path}: the graph's input {name!r} has shape {have}, expected {shape} as {METADATA_FILE} says "
+                    f"(inputs: {found})"
+                )
+    return session
 
 
 def _shared(array: np.ndarray) -> ort.OrtValue:
@@ -411,7 +437,8 @@ class TcnOnnxEstimator(GuardedInput, Estimator):
             values = np.zeros((0, len(self._outputs)))
         else:
             if self._windowed is None:
-                self._windowed = open_session(self._folder / self._meta["files"]["windowed"])
+                windowed = self._meta.get("windowed") or {}
+                self._windowed = open_session(self._folder / self._meta["files"]["windowed"], windowed.get("inputs"))
             values = self._windowed.run(["y"], {"x": x})[0][0].T.astype(np.float64)
         return self._angles(values, recording, definition="tcn")
 
@@ -419,14 +446,16 @@ class TcnOnnxEstimator(GuardedInput, Estimator):
         if self._runner is None:
             files = self._meta["files"]
             if "step_ring" in files and "ring" in self._meta:
-                self._runner = RingRunner(open_session(self._folder / files["step_ring"]), self._meta)
+                ring_inputs = {"x": [1, len(self._channels)]}
+                self._runner = RingRunner(open_session(self._folder / files["step_ring"], ring_inputs), self._meta)
             else:
                 self._runner = self.packed_runner()
         return self._runner
 
     def packed_runner(self) -> PackedRunner:
         """A separate streaming session on the portable packed-state graph (``tcn_step.onnx``)."""
-        return PackedRunner(open_session(self._folder / self._meta["files"]["step"]), self._meta)
+        step = self._meta.get("step") or {}
+        return PackedRunner(open_session(self._folder / self._meta["files"]["step"], step.get("inputs")), self._meta)
 
     def _reset_history(self) -> None:
         self._streaming().reset()
@@ -478,7 +507,7 @@ class TcnOnnxEstimator(GuardedInput, Estimator):
     def can_load(cls, path: str | Path) -> bool:
         try:
             read_metadata(path, check_files=False)
-        except (HipkinError, OSError):
+        except Exception:  # noqa: BLE001 - can_load never raises: a damaged or foreign file is not ours
             return False
         return True
 

@@ -23,6 +23,8 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from hipkin_core.cli_models import check_ratio
+from hipkin_core.outputs import check_output_folder, output_folder, reporting_os_errors
 from hipkin_core.progress import step
 
 console = Console()
@@ -51,12 +53,14 @@ def stream_session(model, session) -> dict[str, float]:
     }
 
 
+@reporting_os_errors
 def demo(
     out: Annotated[Path, typer.Option(help="Folder for the report, figures and models.")] = Path("demo-output"),
     seed: Annotated[int, typer.Option(help="Simulation seed.")] = 0,
     ratio: Annotated[float, typer.Option(help="SK-to-AB ratio of labelled samples (paper: 0.06).")] = 0.06,
     view: Annotated[str, typer.Option(help="Camera view of the vision labels.")] = "right-side",
-    epochs: Annotated[int, typer.Option(help="Maximum training epochs of the AB and SK models.")] = 50,
+    epochs: Annotated[int, typer.Option(min=1, help="Maximum training epochs of the AB and SK models.")] = 50,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing output folder.")] = False,
 ) -> None:
     """Run the personalisation method end to end on simulated data and print the paper-style table."""
     from hipkin_core.evaluation import write_report
@@ -72,75 +76,81 @@ def demo(
         simulate_subjects,
     )
 
+    check_ratio(ratio)
+    check_output_folder(out, force=force)
     registry = get_registry()
     require_stages(registry, (*STUDY_STAGES, ("estimator", "tcn-onnx")))
-    out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    with step(console, "simulating 3 subjects (AB + SK, train + validation)"):
-        subjects = simulate_subjects(3, seed, view=view, registry=registry)
-    console.print(f"[green]✓[/] simulated 3 subjects × 4 sessions in {time.perf_counter() - started:.0f} s")
+    with output_folder(out, force=force, what="demo folder") as work:  # moved into place when all is written
+        with step(console, "simulating 3 subjects (AB + SK, train + validation)"):
+            subjects = simulate_subjects(3, seed, view=view, registry=registry)
+        console.print(f"[green]✓[/] simulated 3 subjects × 4 sessions in {time.perf_counter() - started:.0f} s")
 
-    def make_tcn():
-        return registry.get("estimator", "tcn", max_epochs=epochs, progress=False, validation_fraction=0.15, seed=seed)
+        def make_tcn():
+            return registry.get(
+                "estimator", "tcn", max_epochs=epochs, progress=False, validation_fraction=0.15, seed=seed
+            )
 
-    def make_sk_tcn():
-        return registry.get("estimator", "tcn", max_epochs=epochs, progress=False, validation_fraction=0.0, seed=seed)
+        def make_sk_tcn():
+            return registry.get(
+                "estimator", "tcn", max_epochs=epochs, progress=False, validation_fraction=0.0, seed=seed
+            )
 
-    held_out = subjects[-1].subject
-    with step(console, f"training the AB model on {len(subjects) - 1} subjects (TCN, up to {epochs} epochs)"):
-        tick = time.perf_counter()
-        ab_model = make_tcn().fit([s.ab_train for s in subjects if s.subject != held_out])
-    console.print(
-        f"[green]✓[/] AB model trained on {len(subjects) - 1} subjects in {time.perf_counter() - tick:.0f} s "
-        f"({len(ab_model.history_['epochs'])} epochs)"
-    )
-    with step(console, "vision labels, SK model, adaptation"):
-        fold = run_fold(
-            subjects,
-            held_out,
-            ratio=ratio,
-            make_tcn=make_sk_tcn,
-            view=view,
-            ab_model=ab_model,
-            make_adapter=lambda: registry.get("adapter", "transfer", seed=seed),
-            log=console.print,
-            registry=registry,
+        held_out = subjects[-1].subject
+        with step(console, f"training the AB model on {len(subjects) - 1} subjects (TCN, up to {epochs} epochs)"):
+            tick = time.perf_counter()
+            ab_model = make_tcn().fit([s.ab_train for s in subjects if s.subject != held_out])
+        console.print(
+            f"[green]✓[/] AB model trained on {len(subjects) - 1} subjects in {time.perf_counter() - tick:.0f} s "
+            f"({len(ab_model.history_['epochs'])} epochs)"
+        )
+        with step(console, "vision labels, SK model, adaptation"):
+            fold = run_fold(
+                subjects,
+                held_out,
+                ratio=ratio,
+                make_tcn=make_sk_tcn,
+                view=view,
+                ab_model=ab_model,
+                make_adapter=lambda: registry.get("adapter", "transfer", seed=seed),
+                log=console.print,
+                registry=registry,
+            )
+
+        table = Table(
+            title=f"RMSE (deg) on held-out subject {held_out} — vision labels from the {view} view, "
+            f"SK-to-AB ratio {fold.ratio:.3f}"
+        )
+        columns = fold.evaluations["AB→AB"].scores[0].columns
+        for column in ("pairing", *columns, "mean"):
+            table.add_column(column)
+        means = {}
+        for pairing in PAIRINGS:
+            score = fold.evaluations[pairing].scores[0]
+            means[pairing] = float(np.nanmean(score.rmse))
+            table.add_row(pairing, *(f"{v:.2f}" for v in score.rmse), f"{means[pairing]:.2f}")
+        table.add_row("vision labels", *(f"{v:.2f}" for v in fold.label_rmse), f"{np.nanmean(fold.label_rmse):.2f}")
+        console.print(table)
+        console.print(
+            f"RMSE reduction of AB+SK vs AB: {improvement(means['AB→SK'], means['AB+SK→SK']):.1f} %, "
+            f"vs SK: {improvement(means['SK→SK'], means['AB+SK→SK']):.1f} % (paper: 9.7 % and 19.9 %)"
         )
 
-    table = Table(
-        title=f"RMSE (deg) on held-out subject {held_out} — vision labels from the {view} view, "
-        f"SK-to-AB ratio {fold.ratio:.3f}"
-    )
-    columns = fold.evaluations["AB→AB"].scores[0].columns
-    for column in ("pairing", *columns, "mean"):
-        table.add_column(column)
-    means = {}
-    for pairing in PAIRINGS:
-        score = fold.evaluations[pairing].scores[0]
-        means[pairing] = float(np.nanmean(score.rmse))
-        table.add_row(pairing, *(f"{v:.2f}" for v in score.rmse), f"{means[pairing]:.2f}")
-    table.add_row("vision labels", *(f"{v:.2f}" for v in fold.label_rmse), f"{np.nanmean(fold.label_rmse):.2f}")
-    console.print(table)
-    console.print(
-        f"RMSE reduction of AB+SK vs AB: {improvement(means['AB→SK'], means['AB+SK→SK']):.1f} %, "
-        f"vs SK: {improvement(means['SK→SK'], means['AB+SK→SK']):.1f} % (paper: 9.7 % and 19.9 %)"
-    )
-
-    with step(console, "exporting the adapted model to ONNX and streaming the SK validation session"):
-        ab_model.save(out / "ab_model.pt")
-        fold.adapted.save(out / "ab_sk_model.pt")
-        export = fold.adapted.export_onnx(out / "ab_sk_onnx", simulate=False)
-        streamed = stream_session(
-            load_estimator(export.folder, estimator="tcn-onnx", registry=registry), subjects[-1].sk_test
+        with step(console, "exporting the adapted model to ONNX and streaming the SK validation session"):
+            ab_model.save(work / "ab_model.pt")
+            fold.adapted.save(work / "ab_sk_model.pt")
+            export = fold.adapted.export_onnx(work / "ab_sk_onnx", simulate=False)
+            streamed = stream_session(
+                load_estimator(export.folder, estimator="tcn-onnx", registry=registry), subjects[-1].sk_test
+            )
+        console.print(
+            f"ONNX export verified (max diff {export.max_abs_diff_deg:.1e}°); streamed "
+            f"{int(streamed['steps'])} samples: p50 {streamed['p50_ms']:.3f} ms, "
+            f"p99 {streamed['p99_ms']:.3f} ms, "
+            f"max {streamed['max_ms']:.2f} ms, {int(streamed['missed'])} of them past the {DEADLINE_MS:.0f} ms "
+            f"deadline; streaming vs batch max diff {streamed['max_diff_deg']:.1e}°"
         )
-    console.print(
-        f"ONNX export verified (max diff {export.max_abs_diff_deg:.1e}°); streamed "
-        f"{int(streamed['steps'])} samples: p50 {streamed['p50_ms']:.3f} ms, "
-        f"p99 {streamed['p99_ms']:.3f} ms, "
-        f"max {streamed['max_ms']:.2f} ms, {int(streamed['missed'])} of them past the {DEADLINE_MS:.0f} ms "
-        f"deadline; streaming vs batch max diff {streamed['max_diff_deg']:.1e}°"
-    )
-    evaluations = [fold.evaluations[p] for p in PAIRINGS]
-    write_report(evaluations, out, title=f"hipkin demo — held-out subject {held_out}")
-    plot_traces([fold.evaluations[p] for p in ("AB→SK", "SK→SK", "AB+SK→SK")], out / "traces_sk.png")
+        evaluations = [fold.evaluations[p] for p in PAIRINGS]
+        write_report(evaluations, work, title=f"hipkin demo — held-out subject {held_out}")
+        plot_traces([fold.evaluations[p] for p in ("AB→SK", "SK→SK", "AB+SK→SK")], work / "traces_sk.png")
     console.print(f"[green]✓[/] report, figures and models in {out}/ — {time.perf_counter() - started:.0f} s in all")

@@ -19,6 +19,9 @@ import numpy as np
 import typer
 from rich.console import Console
 
+from hipkin_core.cli_models import check_ratio
+from hipkin_core.errors import ValidationError
+from hipkin_core.outputs import output_folder, reporting_os_errors
 from hipkin_core.plugins import Registry
 
 console = Console()
@@ -163,16 +166,27 @@ def _plot_sweep(sweep: list[dict], path: Path) -> None:
     _save(figure, path, plt)
 
 
+@reporting_os_errors
 def paper(
     out: Annotated[Path, typer.Option(help="Folder for results.md, CSVs and figures.")] = Path("experiment-paper"),
     subjects: Annotated[int, typer.Option(min=2, help="Subjects (the paper had 3; use ≥ 5).")] = 5,
     seed: Annotated[int, typer.Option(help="Simulation seed (unseen by any model).")] = 100,
     ratio: Annotated[float, typer.Option(help="SK-to-AB ratio of the main comparison.")] = 0.06,
     ratios: Annotated[str, typer.Option(help="Comma list of ratios for the sweep.")] = "0.01,0.03,0.06,0.1,0.2",
-    epochs: Annotated[int, typer.Option(help="Maximum epochs of each TCN.")] = 50,
+    epochs: Annotated[int, typer.Option(min=1, help="Maximum epochs of each TCN.")] = 50,
     view: Annotated[str, typer.Option(help="Camera view of the vision labels.")] = "right-side",
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing output folder.")] = False,
 ) -> None:
     """The paper's study: AB→AB, AB→SK, SK→SK, AB+SK→SK per joint and speed, and the ratio sweep."""
-    values = tuple(float(v) for v in ratios.split(",") if v.strip())
-    path = run_paper_experiment(out, subjects=subjects, seed=seed, ratio=ratio, ratios=values, epochs=epochs, view=view)
-    console.print(path.read_text())
+    check_ratio(ratio)
+    try:
+        values = tuple(float(v) for v in ratios.split(",") if v.strip())
+    except ValueError:
+        raise ValidationError(f"--ratios {ratios!r}: expected a comma list of numbers in (0, 1]") from None
+    if not values:
+        raise ValidationError(f"--ratios {ratios!r}: expected at least one ratio")
+    for value in values:
+        check_ratio(value, "--ratios")
+    with output_folder(out, force=force, what="experiment folder") as work:  # moved into place at the end
+        run_paper_experiment(work, subjects=subjects, seed=seed, ratio=ratio, ratios=values, epochs=epochs, view=view)
+    console.print((out / "results.md").read_text())

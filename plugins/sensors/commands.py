@@ -7,11 +7,12 @@ from pathlib import Path
 from typing import Annotated
 
 import numpy as np
+import pydantic
 import typer
 from rich.console import Console
 from rich.table import Table
 
-from hipkin_core.errors import ValidationError
+from hipkin_core.errors import ValidationError, pydantic_message
 from hipkin_core.progress import step
 
 console = Console()
@@ -41,14 +42,19 @@ def simulate(
     overwrite: Annotated[bool, typer.Option(help="Replace an existing dataset folder's files.")] = False,
 ) -> None:
     """Simulate subjects walking a protocol: IMU sessions with ground-truth angle labels."""
-    from hipkin_core.sessions import write_dataset
+    from hipkin_core.sessions import dataset_target, write_dataset
     from hipkin_plugins.sensors.simulator.simulate import simulate_sessions
 
     protocols = [p.strip() for p in (protocol.split(";") if ":" in protocol else protocol.split(",")) if p.strip()]
     started = time.perf_counter()
-    with step(console, f"simulating {subjects} subject(s) × {', '.join(_gaits(gait))} × {', '.join(protocols)}"):
-        sessions = simulate_sessions(subjects, _gaits(gait), protocols, seed=seed, rate_hz=rate)
-        write_dataset(sessions, out, overwrite=overwrite)
+    # The folder is checked and locked before the simulation (a second run into it is refused).
+    with dataset_target(out, overwrite=overwrite, option="--overwrite"):
+        with step(console, f"simulating {subjects} subject(s) × {', '.join(_gaits(gait))} × {', '.join(protocols)}"):
+            try:
+                sessions = simulate_sessions(subjects, _gaits(gait), protocols, seed=seed, rate_hz=rate)
+            except pydantic.ValidationError as error:
+                raise ValidationError(pydantic_message(f"--protocol {protocol!r}", error)) from None
+            write_dataset(sessions, out, overwrite=overwrite, option="--overwrite")
     elapsed = time.perf_counter() - started
     table = Table(title=f"{len(sessions)} sessions in {out} ({elapsed:.1f} s)")
     for column in ("session", "samples", "duration (s)", "right knee range (deg)", "left knee range (deg)"):
