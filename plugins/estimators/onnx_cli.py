@@ -33,6 +33,7 @@ def export(
     The folder is written beside ``--out`` under a temporary name and moved into place only once the
     export is verified; an existing folder is refused unless ``--force``, and a second export into the
     same folder is refused while the first runs (lock file)."""
+    check_output_folder(out, force=force)
     try:
         import onnx  # noqa: F401 - checked here so that a missing onnx gets the install hint
 
@@ -42,7 +43,6 @@ def export(
             f"hipkin export needs torch and onnx ({exc}); install them with pip install 'hipkin[train]'"
         ) from None
 
-    check_output_folder(out, force=force)
     loaded = TcnEstimator.load(model)
     with output_folder(out, force=force, what="ONNX export") as folder:
         result = loaded.export_onnx(folder)
