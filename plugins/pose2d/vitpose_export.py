@@ -8,8 +8,9 @@ export is checked against torch on random crops before it is kept (largest heatm
 :data:`TOLERANCE`, recorded in the metadata); the file is written atomically.
 
 The int8 variant (:func:`quantize_int8`) is ONNX Runtime's dynamic quantisation of the MatMul/Gemm
-weights (the transformer's linear layers: all but ~1 % of ViTPose-B's multiply-adds outside the patch
-embedding and head convolutions), activations quantised per call; it needs onnxruntime and onnx only.
+nodes — the transformer: ~92 % of ViTPose-B's 18.5 G multiply-adds per crop; the patch embedding and the
+head's (de)convolutions (~8 %) stay fp32 — with activations quantised per call; it needs onnxruntime and
+onnx only.
 """
 
 from __future__ import annotations
