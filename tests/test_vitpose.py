@@ -80,6 +80,7 @@ def test_bad_parameters_are_refused_by_name():
         ({"flip_test": "yes"}, "VitPoseSmall.flip_test: expected True or False"),
         ({"batch": 0}, "VitPoseSmall.batch: expected an integer >= 1"),
         ({"padding": 0.5}, "VitPoseSmall.padding: expected a factor >= 1"),
+        ({"max_dark_step": 0}, "VitPoseSmall.max_dark_step: expected a positive number of heatmap pixels or None"),
         ({"device": ""}, "VitPoseSmall.device: expected a device name"),
         ({"weights": 3}, "VitPoseSmall.weights: expected a weights name, a file path or 'random'"),
     ):
@@ -114,8 +115,9 @@ class _Recorder(VitPoseStage):
     size = "small"
     PEAKS = np.stack([np.linspace(8.3, 39.6, 17), np.linspace(6.2, 57.1, 17)], axis=-1)
 
-    def __init__(self, *, flip_test: bool = False, batch: int = 16) -> None:
+    def __init__(self, *, flip_test: bool = False, batch: int = 16, max_dark_step: float | None = 1.0) -> None:
         self.weights, self.flip_test, self.batch, self.padding, self.seed = "random", flip_test, batch, 1.25, 0
+        self.max_dark_step = max_dark_step
         self._check_common()
         self.calls: list[int] = []
 
@@ -133,6 +135,25 @@ def test_heatmap_peaks_land_on_their_frame_pixels(frame):
         expected = pre.crop_to_image(_Recorder.PEAKS, pre.center_scale(box), (48, 64))
         np.testing.assert_allclose(out[n, :, :2], expected, atol=0.05 * pre.center_scale(box).scale[0] / 47)
     assert ((out[..., 2] > 0.9) & (out[..., 2] <= 1.0)).all()  # the Gaussians' values at their nearest pixels
+
+
+def test_max_dark_step_none_is_mmposes_decoding(frame):
+    box = np.array([[40.0, 30.0, 60.0, 104.0]])
+    crop = pre.center_scale(box[0])
+    heatmaps = _Recorder()._forward(np.zeros((1, 3, 256, 192), np.float32))
+    heatmaps[0, 3] = 0.5 + 0.02 * np.arange(48, dtype=np.float32)[None, :]  # a slope ...
+    heatmaps[0, 3, 31, 10] = 1.5  # ... whose argmax is a lone spike: mmpose's step flies off
+
+    class Spiky(_Recorder):
+        def _forward(self, inputs):
+            return np.repeat(heatmaps, len(inputs), axis=0)
+
+    exact, _ = dec.decode(heatmaps)
+    unguarded = Spiky(max_dark_step=None).estimate(frame, box)[0]
+    np.testing.assert_allclose(unguarded[:, :2], pre.crop_to_image(exact[0], crop, (48, 64)))
+    guarded = Spiky().estimate(frame, box)[0]
+    np.testing.assert_allclose(guarded[3, :2], pre.crop_to_image(np.array([10.0, 31.0]), crop, (48, 64)))
+    np.testing.assert_allclose(guarded[np.arange(17) != 3], unguarded[np.arange(17) != 3])
 
 
 def test_batches_and_the_flip_test_in_one_call_per_batch(frame):

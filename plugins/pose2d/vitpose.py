@@ -15,7 +15,7 @@ import numpy as np
 
 from hipkin_core.errors import ValidationError
 from hipkin_core.weights import Weights
-from hipkin_plugins.pose2d.vitpose_stage import VitPoseStage, sized_stages
+from hipkin_plugins.pose2d.vitpose_stage import MAX_STEP, VitPoseStage, sized_stages
 
 
 def build_stage_model(size: str, weights_file: Path | None, seed: int, owner: str) -> Any:
@@ -43,7 +43,8 @@ class VitPoseTorch(VitPoseStage):
     imported), a checkpoint path of either layout, or ``"random"`` (reproducible random weights from
     ``seed``, for benchmarks and tests: the keypoints mean nothing). ``flip_test``: average with the
     mirrored crop (mmpose's default; twice the work). ``batch``: crops per model call. ``padding``: crop
-    size over box size (mmpose: 1.25). ``device``: ``cpu``, ``cuda:0``, …
+    size over box size (mmpose: 1.25). ``max_dark_step``: longest DARK refinement step taken, in heatmap
+    pixels (None: mmpose's decoding exactly; see :mod:`.vitpose_stage`). ``device``: ``cpu``, ``cuda:0``, …
     """
 
     size = "base"
@@ -55,6 +56,7 @@ class VitPoseTorch(VitPoseStage):
         flip_test: bool = True,
         batch: int = 16,
         padding: float = 1.25,
+        max_dark_step: float | None = MAX_STEP,
         device: str = "cpu",
         seed: int = 0,
     ) -> None:
@@ -62,6 +64,7 @@ class VitPoseTorch(VitPoseStage):
         self.flip_test = flip_test
         self.batch = batch
         self.padding = padding
+        self.max_dark_step = max_dark_step
         self.device = device
         self.seed = seed
         self._check_common()

@@ -24,6 +24,7 @@ from hipkin_core.weights import Weights, sha256_file, weights_dir
 from hipkin_plugins.pose2d.vitpose_arch import VitPoseArchitecture
 from hipkin_plugins.pose2d.vitpose_export import ARCH_KEY
 from hipkin_plugins.pose2d.vitpose_stage import (
+    MAX_STEP,
     RANDOM,
     VitPoseStage,
     _integer,
@@ -143,6 +144,7 @@ class VitPoseOnnx(VitPoseStage):
         flip_test: bool = True,
         batch: int = 16,
         padding: float = 1.25,
+        max_dark_step: float | None = MAX_STEP,
         threads: int = 0,
         seed: int = 0,
     ) -> None:
@@ -151,6 +153,7 @@ class VitPoseOnnx(VitPoseStage):
         self.flip_test = flip_test
         self.batch = batch
         self.padding = padding
+        self.max_dark_step = max_dark_step
         self.threads = threads
         self.seed = seed
         self._check_common()

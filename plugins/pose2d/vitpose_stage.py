@@ -7,9 +7,10 @@ their mirror images, so ``2 x batch`` inputs). Heatmaps are decoded as mmpose 1.
 (:mod:`.vitpose_decode`) and mapped back to the frame. Three deliberate differences from mmpose's
 output, all at the edges:
 
-- a Newton (DARK) step longer than one heatmap pixel (:data:`MAX_STEP`) is not taken — the argmax is
-  then no smooth peak's top (a maximum on the border, a flat or noisy map), where the expansion means
-  nothing — and a step across the heatmap's edge stops there, so a keypoint never lies outside its crop;
+- a Newton (DARK) step longer than ``max_dark_step`` (default one heatmap pixel) is not taken — the
+  argmax is then no smooth peak's top (a maximum on the border, a flat or noisy map), where the
+  expansion means nothing — and a step across the heatmap's edge stops there, so a keypoint never lies
+  outside its crop (``max_dark_step=None``: mmpose's decoding exactly, neither rule applied);
 - scores (the heatmap maxima) are clipped to [0, 1];
 - a box that is not finite, is under one pixel wide or high, or lies wholly outside the frame gives NaN
   keypoints with score 0 (mmpose would run the network on a black crop). A box partly outside the frame
@@ -36,7 +37,7 @@ from hipkin_plugins.pose2d.vitpose_arch import SIZES, VitPoseArchitecture
 #: ``weights=RANDOM``: reproducible random weights (``seed``) — for benchmarks and tests; the keypoints
 #: they give mean nothing.
 RANDOM = "random"
-#: Longest DARK step taken (heatmap pixels); see the module's notes.
+#: Longest DARK step taken by default (heatmap pixels); see the module's notes.
 MAX_STEP = 1.0
 
 
@@ -115,6 +116,12 @@ class VitPoseStage(Pose2D):
         self.flip_test = _flag(name, "flip_test", self.flip_test)
         self.batch = _integer(name, "batch", self.batch, 1)
         self.seed = _integer(name, "seed", self.seed, 0)
+        step = self.max_dark_step
+        if step is not None and (isinstance(step, bool) or not isinstance(step, (int, float)) or not step > 0):
+            raise ValidationError(
+                f"{name}.max_dark_step: expected a positive number of heatmap pixels or None (mmpose's decoding), "
+                f"found {step!r}"
+            )
         if isinstance(self.padding, bool) or not isinstance(self.padding, (int, float)) or not self.padding >= 1.0:
             raise ValidationError(f"{name}.padding: expected a factor >= 1 (mmpose: 1.25), found {self.padding!r}")
         self.padding = float(self.padding)
@@ -169,9 +176,10 @@ class VitPoseStage(Pose2D):
             return out
         crops = np.stack([vitpose_preprocess.warp(checked[i], crop) for i, _, crop in jobs])
         heatmaps = self.heatmaps(vitpose_preprocess.normalise(crops))
-        xy, scores = vitpose_decode.decode(heatmaps, max_step=MAX_STEP)
+        xy, scores = vitpose_decode.decode(heatmaps, max_step=self.max_dark_step)
         rows, cols = heatmaps.shape[2:]
-        xy = np.clip(xy, 0.0, [cols - 1, rows - 1])
+        if self.max_dark_step is not None:
+            xy = np.clip(xy, 0.0, [cols - 1, rows - 1])
         for (i, n, crop), points, score in zip(jobs, xy, scores):
             keypoints = out[i][n]
             keypoints[:, :2] = vitpose_preprocess.crop_to_image(points, crop, (cols, rows))
