@@ -32,17 +32,13 @@ from hipkin_plugins.pose2d.vitpose_onnx import VitPoseBaseOnnx, VitPoseSmallOnnx
 #: keep the kit quick on two cores.
 ONNX_SMALL = VitPoseSmallOnnx(weights="random", seed=1, flip_test=False)
 BOXES = np.array([[40.0, 30.0, 60.0, 104.0], [100.0, 20.0, 180.0, 70.0]])
+#: The kit's synthetic walker, first frame (144x192 RGB).
+FRAME = next(iter(data.example_video()[0])).image
 
 
 @parametrize_with_checks([ONNX_SMALL])
 def test_vitpose_onnx_keeps_the_pose2d_contract(plugin, check):
     check(plugin)
-
-
-@pytest.fixture(scope="module")
-def frame() -> np.ndarray:
-    video, _ = data.example_video()
-    return next(iter(video)).image
 
 
 @pytest.fixture(scope="module")
@@ -66,30 +62,30 @@ def test_export_is_verified_stamped_and_cached(fp32):
     assert [i.shape for i in session.get_inputs()] == [["batch", 3, 256, 192]]  # dynamic batch
 
 
-def test_fp32_keypoints_match_torch(frame):
+def test_fp32_keypoints_match_torch():
     torch_stage = VitPoseSmall(weights="random", seed=1)  # flip test on, as by default
     onnx_stage = VitPoseSmallOnnx(weights="random", seed=1)
-    expected, found = torch_stage.estimate(frame, BOXES), onnx_stage.estimate(frame, BOXES)
+    expected, found = torch_stage.estimate(FRAME, BOXES), onnx_stage.estimate(FRAME, BOXES)
     np.testing.assert_allclose(found[..., :2], expected[..., :2], atol=0.01, rtol=0)
     np.testing.assert_allclose(found[..., 2], expected[..., 2], atol=1e-4, rtol=0)
 
 
-def test_int8_heatmaps_follow_fp32(frame, fp32, int8):
+def test_int8_heatmaps_follow_fp32(fp32, int8):
     assert int8.stat().st_size < 0.4 * fp32.stat().st_size  # int8 weights for the linear layers
     quantised = VitPoseSmallOnnx(weights=fp32, precision="int8", seed=1, flip_test=False)
     assert quantised.onnx_file == int8
     from hipkin_plugins.pose2d import vitpose_preprocess as pre
 
-    inputs = pre.normalise(np.stack([pre.warp(frame, pre.center_scale(box)) for box in BOXES]))
+    inputs = pre.normalise(np.stack([pre.warp(FRAME, pre.center_scale(box)) for box in BOXES]))
     a, b = ONNX_SMALL.heatmaps(inputs), quantised.heatmaps(inputs)
     correlation = np.corrcoef(a.ravel(), b.ravel())[0, 1]
     assert correlation > 0.9, correlation
-    out = quantised.estimate(frame, BOXES)
+    out = quantised.estimate(FRAME, BOXES)
     assert out.shape == (2, 17, 3) and np.isfinite(out).all()
 
 
-def test_inference_needs_no_torch(fp32, int8, frame, tmp_path):
-    np.save(tmp_path / "frame.npy", frame)
+def test_inference_needs_no_torch(fp32, int8, tmp_path):
+    np.save(tmp_path / "frame.npy", FRAME)
     code = textwrap.dedent(f"""
         import importlib.abc, sys
         class Block(importlib.abc.MetaPathFinder):
@@ -110,9 +106,9 @@ def test_inference_needs_no_torch(fp32, int8, frame, tmp_path):
     assert result.returncode == 0 and "OK-NO-TORCH" in result.stdout, result.stderr
 
 
-def test_a_file_of_another_size_is_refused(fp32, frame):
+def test_a_file_of_another_size_is_refused(fp32):
     with pytest.raises(ValidationError, match="width 384 and depth 12 \\(small\\); expected ViTPose-base"):
-        VitPoseBaseOnnx(weights=fp32).estimate(frame, BOXES)
+        VitPoseBaseOnnx(weights=fp32).estimate(FRAME, BOXES)
     with pytest.raises(ValidationError, match="precision: expected one of fp32, int8"):
         VitPoseSmallOnnx(weights="random", precision="fp16")
 
