@@ -220,6 +220,12 @@ def train(data: list[Sequence], config: TemporalConfig, args: argparse.Namespace
     torch.manual_seed(args.seed)
     rng = np.random.default_rng(args.seed + 1)
     model = TemporalModel(config).train()
+    # start from the mean training pose (small shrink weights, bias = mean pose) rather than the ±1 m poses of a
+    # random initialisation: a short CPU training then spends its steps on the pose, not on the offset
+    mean_pose = np.concatenate([s.targets for s in data]).mean(axis=0).reshape(-1)
+    with torch.no_grad():
+        model.shrink.weight.mul_(0.1)
+        model.shrink.bias.copy_(torch.from_numpy(mean_pose.astype(np.float32)))
     optimiser = torch.optim.Adam(model.parameters(), lr=args.lr, amsgrad=True)
     decay = (args.final_lr / args.lr) ** (1.0 / max(1, args.steps))
     bn_decay = (0.001 / 0.1) ** (1.0 / max(1, args.steps))
@@ -247,6 +253,7 @@ def train(data: list[Sequence], config: TemporalConfig, args: argparse.Namespace
         "outputs_per_chunk": args.outputs,
         "lr": [args.lr, args.final_lr],
         "optimiser": "Adam (amsgrad), exponential lr decay per step; BN momentum 0.1 → 0.001",
+        "initialisation": "torch defaults; shrink weights × 0.1 and shrink bias = the mean training pose",
         "loss": "MPJPE (metres)",
         "flip_augmentation": True,
         "seconds": round(time.time() - started, 1),
@@ -338,15 +345,15 @@ def _git_revision() -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
-    parser.add_argument("--name", default="videopose3d-sim-243f-128ch")
-    parser.add_argument("--channels", type=int, default=128)
+    parser.add_argument("--name", default="videopose3d-sim-243f-64ch")
+    parser.add_argument("--channels", type=int, default=64)
     parser.add_argument("--widths", default="3,3,3,3,3")
     parser.add_argument("--dropout", type=float, default=0.2)
     parser.add_argument("--subjects", type=int, default=24)
     parser.add_argument("--trials", type=int, default=3)
     parser.add_argument("--cameras", type=int, default=4)
     parser.add_argument("--test-subjects", type=int, default=4)
-    parser.add_argument("--steps", type=int, default=450)
+    parser.add_argument("--steps", type=int, default=600)
     parser.add_argument("--batch", type=int, default=16)
     parser.add_argument("--outputs", type=int, default=243)
     parser.add_argument("--lr", type=float, default=1e-3)

@@ -10,7 +10,7 @@ layout it was trained on, which a lifter must feed it (``input_layout`` in the m
 - ``pretrained_h36m_cpn.bin`` and the mmpose files expect **Human3.6M-ordered** 2D keypoints (CPN
   detections fine-tuned on Human3.6M, or ground truth).
 
-- ``videopose3d-sim`` is hipkin's own: the same architecture (243 frames, 128 channels) trained on the
+- ``videopose3d-sim`` is hipkin's own: the same architecture (243 frames, 64 channels) trained on the
   simulator's COCO-17 2D / Human3.6M-17 3D pairs (``benchmarks/train_sim_lifter.py``; recipe, metrics and
   git revision in the JSON beside it); shipped inside this plugin (``data/``), so it works offline. It
   takes **COCO-17**.
@@ -115,25 +115,25 @@ def _mmpose(name: str, file_name: str, input_note: str, mpjpe: float) -> Weights
     )
 
 
-SIM_FILE = "videopose3d-sim-243f-128ch.pt"
+SIM_FILE = "videopose3d-sim-243f-64ch.pt"
 
 VIDEOPOSE3D_SIM = Weights(
     name="videopose3d-sim",
     file_name=SIM_FILE,
-    sha256=None,  # filled in from the trained file
-    size_bytes=None,
+    sha256="a726c3a9af5af3c950a389dee7ac4a721047c7717f8c879c35d12c6bb266155e",
+    size_bytes=191831,
     package=("hipkin", "hipkin_plugins/lifters/data/" + SIM_FILE),
     layout="videopose3d",
     licence="CC BY-SA 4.0 (trained on simulator output driven by the CC BY-SA 4.0 Schwartz 2008 curves)",
     stage="lifter",
     used_by="videopose3d",
     description=(
-        "hipkin's VideoPose3D (243 frames, 128 channels, fp16) trained on simulated walkers (AB and stiff-knee) "
+        "hipkin's VideoPose3D (243 frames, 64 channels, fp16) trained on simulated walkers (AB and stiff-knee) "
         "seen by random cameras with ViTPose-like 2D errors; COCO-17 in; shipped with hipkin, the offline default"
     ),
     metadata={
         **_ARCHITECTURE,
-        "channels": 128,
+        "channels": 64,
         "input_layout": "coco17",
         "input_features": 2,
         "state_dict_keys": "model_pos: expand_conv, expand_bn, layers_conv.N, layers_bn.N, shrink",
