@@ -56,7 +56,8 @@ def run(args: argparse.Namespace) -> None:
         f"torch {torch.__version__} ({args.threads} threads), onnxruntime {onnxruntime.__version__} "
         f"({args.threads} threads); best of {args.rounds} rounds; ms per crop, end to end"
     )
-    header = f"{'size':<6} {'path':<6} {'flip':<5} {'1 crop/call':>12} {f'{args.crops} crops/call':>14} {'vs eager':>9}"
+    batched = f"{args.crops} crops/call"
+    header = f"{'size':<6} {'path':<6} {'flip':<5} {'1 crop/call':>12} {batched:>14} {'vs eager (1 crop)':>18}"
     for size in args.sizes:
         stages = {}
         for flip in (False, True):
@@ -82,14 +83,14 @@ def run(args: argparse.Namespace) -> None:
             for path in ("eager", "fp32", "int8"):
                 one, many = best[(path, flip, 1)] * 1e3, best[(path, flip, args.crops)] * 1e3
                 ratio = best[("eager", flip, 1)] / best[(path, flip, 1)]
-                print(f"{size:<6} {path:<6} {'on' if flip else 'off':<5} {one:>12.1f} {many:>14.1f} {ratio:>8.2f}x")
+                print(f"{size:<6} {path:<6} {'on' if flip else 'off':<5} {one:>12.1f} {many:>14.1f} {ratio:>17.2f}x")
         group = boxes(args.crops)
         eager, fp32, int8 = (stages[(p, False)].estimate(frame, group) for p in ("eager", "fp32", "int8"))
         onnx_error = np.abs(fp32[..., :2] - eager[..., :2]).max()
-        int8_error = np.median(np.linalg.norm(int8[..., :2] - fp32[..., :2], axis=-1))
+        int8_error = np.linalg.norm(int8[..., :2] - fp32[..., :2], axis=-1)
         print(
             f"agreement (flip off, {args.crops} crops): fp32 vs eager max {onnx_error:.4f} px; int8 vs fp32 median "
-            f"{int8_error:.2f} px (random weights: not an accuracy figure)"
+            f"{np.median(int8_error):.2f} px, max {int8_error.max():.1f} px (random weights: not an accuracy figure)"
         )
 
 
