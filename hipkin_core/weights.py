@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.metadata
+import importlib.resources
 import json
 import os
 import tempfile
@@ -211,8 +212,24 @@ def packaged_path(weights: Weights) -> Path | None:
         return None
     distribution, inside = weights.package
     try:
-        located = importlib.metadata.distribution(distribution).locate_file(inside)
+        path = Path(str(importlib.metadata.distribution(distribution).locate_file(inside)))
     except importlib.metadata.PackageNotFoundError:
+        return None
+    if path.is_file():
+        return path
+    return _in_importable_package(inside)
+
+
+def _in_importable_package(inside: str) -> Path | None:
+    """``inside`` ("package/sub/file") resolved through the package's import location: an editable
+    install (or a package-dir mapping) keeps the files where the package is imported from, not beside
+    the distribution's metadata."""
+    top, _, rest = inside.partition("/")
+    if not top.isidentifier() or not rest:
+        return None
+    try:
+        located = importlib.resources.files(top).joinpath(rest)
+    except (ModuleNotFoundError, TypeError):
         return None
     path = Path(str(located))
     return path if path.is_file() else None

@@ -12,6 +12,7 @@ import pytest
 
 pytest.importorskip("torch", reason="the videopose3d lifter needs torch: pip install 'hipkin[vision]'")
 
+from hipkin_core import weights as weights_module  # noqa: E402
 from hipkin_core.plugins import get_registry  # noqa: E402
 from hipkin_core.testing import parametrize_with_checks  # noqa: E402
 from hipkin_core.weights import cache_path, sha256_file  # noqa: E402
@@ -79,7 +80,7 @@ def test_it_is_the_default_when_the_official_checkpoint_is_not_cached():
 def test_a_damaged_shipped_file_is_refused(tmp_path, monkeypatch):
     damaged = tmp_path / SIM.file_name
     damaged.write_bytes(SHIPPED.read_bytes()[:-10] + b"0123456789")
-    monkeypatch.setattr(resolve, "DATA_DIR", tmp_path)
+    monkeypatch.setattr(weights_module, "packaged_path", lambda weights: damaged)
     with pytest.raises(Exception, match="sha256"):
         VideoPose3D(weights="videopose3d-sim")
 

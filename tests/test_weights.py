@@ -17,7 +17,7 @@ from hipkin_core import weights as W
 from hipkin_core.errors import ValidationError
 from hipkin_core.plugins import get_registry
 from hipkin_core.stages import StageKind
-from hipkin_core.weights import ChecksumError, DownloadError, MissingWeightsError, Weights
+from hipkin_core.weights import ChecksumError, DownloadError, MissingWeightsError, Weights, locate, where
 
 PAYLOAD = os.urandom(3 * (1 << 20) + 12345)  # several 1 MiB blocks, so progress is reported more than once
 DIGEST = hashlib.sha256(PAYLOAD).hexdigest()
@@ -342,9 +342,19 @@ def test_catalogue_facts():
     coco, cpn = BUILT_IN["videopose3d-h36m-detectron-coco"], BUILT_IN["videopose3d-h36m-cpn"]
     assert coco.metadata["input_layout"] == "coco17" and cpn.metadata["input_layout"] == "h36m17"
     lifters = [w for w in BUILT_IN.values() if w.stage == "lifter"]
-    assert {w.metadata["receptive_field"] for w in lifters} == {243}
+    assert {w.metadata["receptive_field"] for w in lifters} <= {1, 27, 81, 243}  # VideoPose3D's published widths
     assert {w.layout for w in lifters} == {"videopose3d", "mmpose-1.x"}
     assert coco.licence == cpn.licence == "CC BY-NC 4.0"
+
+
+def test_a_file_shipped_inside_hipkin_is_found_in_this_install():
+    """The simulated-data lifter ships in hipkin's own package data: found whether hipkin is installed
+    normally or editable (then the file is where the package is imported from, not beside the metadata)."""
+    shipped = BUILT_IN["videopose3d-sim"]
+    assert shipped.package is not None and shipped.package[0] == "hipkin"
+    status, path = where(shipped)
+    assert status == "package" and path is not None and path.name == shipped.file_name
+    assert locate(shipped) == path  # verified against its sha256
 
 
 # ---------------------------------------------------------------------------------------- safe loading

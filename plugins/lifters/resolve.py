@@ -17,11 +17,10 @@ from pathlib import Path
 from typing import Any
 
 from hipkin_core.errors import ValidationError
-from hipkin_core.weights import MissingWeightsError, Weights, locate, verify, where
+from hipkin_core.weights import MissingWeightsError, Weights, locate, where
 from hipkin_plugins.lifters import catalog
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
-_VERIFIED: dict[tuple[str, int, int], str] = {}
 
 
 def default_weights() -> Weights:
@@ -41,28 +40,12 @@ def catalogue_entry(spec: str | Path | Weights) -> Weights | None:
     return next((w for w in catalog.CATALOGUE if w.file_name == file_name), None)
 
 
-def shipped_path(weights: Weights) -> Path | None:
-    """The copy of ``weights`` in this plugin's ``data/`` folder, if there is one."""
-    path = DATA_DIR / weights.file_name
-    return path if weights.package is not None and path.is_file() else None
-
-
 def locate_weights(spec: str | Path | Weights) -> Path:
-    """The verified file of a catalogue entry (cache, installed package, or this plugin's ``data/``), or
-    an existing file given by path (used as given: the user chose it)."""
+    """The verified file of a catalogue entry (cache, or the package that ships it), or an existing file
+    given by path (used as given: the user chose it)."""
     entry = catalogue_entry(spec)
     if entry is not None and (isinstance(spec, Weights) or str(spec) == entry.name):
-        try:
-            return locate(entry)
-        except MissingWeightsError:
-            shipped = shipped_path(entry)
-            if shipped is None:
-                raise
-            status = shipped.stat()
-            key = (str(shipped), status.st_size, status.st_mtime_ns)
-            if key not in _VERIFIED:
-                _VERIFIED[key] = verify(entry, shipped)
-            return shipped
+        return locate(entry)
     path = Path(str(spec)).expanduser()
     if path.is_file():
         return path.resolve()
@@ -94,6 +77,5 @@ __all__ = [
     "declared_input_layout",
     "default_weights",
     "locate_weights",
-    "shipped_path",
     "weights_label",
 ]
