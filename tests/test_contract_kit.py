@@ -60,6 +60,22 @@ BUILTIN_CONFIGS = {
 }
 
 
+_VITPOSE_SIZES = (
+    "same classes as vitpose-small, larger networks: the sizes differ only in architecture, whose keys, shapes "
+    "and parameter counts tests/test_vitpose_model.py checks"
+)
+
+#: Stages whose kit runs in their own test file (building them here would double a slow kit or needs
+#: hardware): (file whose parametrize_with_checks covers them, why not here).
+KIT_ELSEWHERE: dict[tuple[str, str], tuple[str, str]] = {
+    ("pose2d", "vitpose-small"): ("test_vitpose.py", "random weights, flip test off: the kit costs ~30 s once"),
+    ("pose2d", "vitpose-small-onnx"): ("test_vitpose_onnx.py", "an ONNX export of random weights, made once"),
+    **{("pose2d", f"vitpose-{size}"): ("test_vitpose.py", _VITPOSE_SIZES) for size in ("base", "large", "huge")},
+    **{("pose2d", f"vitpose-{s}-onnx"): ("test_vitpose_onnx.py", _VITPOSE_SIZES) for s in ("base", "large", "huge")},
+    ("sensor", "icm20948-emulated"): ("test_icm20948_emulator.py", "needs a suit file: the example suit there"),
+    ("sensor", "icm20948"): ("test_icm20948_emulator.py", "real I2C hardware; its code is the emulated source's"),
+}
+
 #: What building a configuration needs beyond the stage's own ``requires`` (tcn-onnx runs without torch,
 #: but the kit gets its model by training and exporting a TCN).
 CONFIG_NEEDS = {("estimator", "tcn-onnx"): ("torch", "onnx")}
@@ -78,6 +94,8 @@ def _unavailable(spec) -> str | None:
 def _instances(skipped: dict):
     registry = get_registry()
     for spec in registry.list():
+        if (spec.stage.value, spec.name) in KIT_ELSEWHERE:
+            continue
         reason = _unavailable(spec)
         if reason:
             skipped[(spec.stage.value, spec.name)] = reason
@@ -89,6 +107,14 @@ def _instances(skipped: dict):
 #: Stages left out because their optional dependencies are missing (e.g. a core install without torch).
 SKIPPED: dict[tuple[str, str], str] = {}
 PLUGINS = list(_instances(SKIPPED))
+
+
+@pytest.mark.parametrize("key", list(KIT_ELSEWHERE), ids="-".join)
+def test_stages_whose_kit_runs_elsewhere_are_registered_and_checked_there(key):
+    file_name, _why = KIT_ELSEWHERE[key]
+    assert get_registry().spec(*key) is not None
+    text = (Path(__file__).parent / file_name).read_text()
+    assert "parametrize_with_checks" in text, f"{file_name} runs no contract kit"
 
 
 def test_every_registered_stage_is_covered():
