@@ -8,6 +8,21 @@ the midpoint of the hips), so a stage that needs a pelvis works on COCO keypoint
 The two layouts of the built-in models (``coco17``, ``h36m17``) are core constants. Layouts that
 plugins add through the ``register_layouts`` hook live on the :class:`~hipkin_core.plugins.Registry`
 that loaded them (``registry.layout("sapiens308")``); nothing here is global or discovered on demand.
+
+COCO-17 → H36M-17 (for lifters trained on H36M-ordered 2D), by joint name
+---------------------------------------------------------------------------
+
+The twelve limb joints match by name. The five H36M joints COCO lacks are the coco17 layout's derived
+joints, after mmpose's ``convert_keypoint_definition`` (``mmpose/apis/inference_3d.py``) where it has
+one: pelvis = mean of the hips, thorax = mean of the shoulders, spine = mean(pelvis, thorax) (that is,
+the mean of both hips and both shoulders), neck (H36M's ``neck_base``) = the nose. The head is the mean
+of the *ears* here (the layout's existing rule) where mmpose takes the mean of the eyes. A derived
+joint is missing where any of its sources is, and its 2D score is the lowest of its sources'.
+
+Caveat: these are stand-ins, not the points an H36M-trained 2D model reports (the nose is not the base
+of the neck); a lifter trained on H36M-ordered 2D (VideoPose3D's CPN checkpoint) fed this way was
+reported to lift poorly (VideoPose3D issue #245: 78.5 mm MPJPE). Prefer a lifter trained on COCO-17
+input (the Detectron COCO checkpoint, ``videopose3d-sim``) where there is one.
 """
 
 from __future__ import annotations
@@ -190,8 +205,12 @@ COCO17 = KeypointLayout(
         ("pelvis", ("left_hip", "right_hip")),
         ("thorax", ("left_shoulder", "right_shoulder")),
         ("head", ("left_ear", "right_ear")),
+        # For H36M-input lifters (module docstring): mmpose's convert_keypoint_definition rule.
+        ("spine", ("left_hip", "right_hip", "left_shoulder", "right_shoulder")),  # = mean(pelvis, thorax)
+        ("neck", ("nose",)),
     ),
 )
+
 
 H36M17 = KeypointLayout(
     name="h36m17",
