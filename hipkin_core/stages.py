@@ -10,9 +10,11 @@ mismatched stages before any data flows, naming what is missing.
 
 from __future__ import annotations
 
+import functools
 import inspect
+import math
 from abc import ABC, abstractmethod
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
@@ -28,6 +30,7 @@ from hipkin_core.containers import (
     JointAngles,
     Keypoints2D,
     Keypoints3D,
+    SensorPlacement,
     Session,
     uniform_times,
 )
@@ -35,6 +38,9 @@ from hipkin_core.conventions import FRAME_CONVENTION, default_unit
 from hipkin_core.errors import LayoutMismatchError, ModelMismatchError, ValidationError
 from hipkin_core.layouts import JointNeed, KeypointLayout, describe_needs, get_layout
 from hipkin_core.model_header import ModelHeader, header_differences
+from hipkin_core.plausibility import check_recording
+from hipkin_core.stream_guard import StreamGuard, StreamStatus
+from hipkin_core.timebase import check_timebase
 from hipkin_core.version import __version__
 from hipkin_core.video import Video
 
@@ -481,13 +487,103 @@ class SensorSource(Stage):
         return ImuRecording(values, np.array(times), rate_hz=self.rate_hz, channels=self.channels)
 
 
+def _guarded_step(raw: Callable[..., np.ndarray]) -> Callable[..., np.ndarray]:
+    """``step`` of an :class:`Estimator` subclass behind the stream guard (see ``Estimator``)."""
+
+    @functools.wraps(raw)
+    def step(self: Estimator, values: np.ndarray, time: float | None = None) -> np.ndarray:
+        if type(self).step is not step:  # reached through super() from a subclass's own (guarded) step
+            return raw(self, values)
+        guard = self._stream_guard_ or self._build_guard(quiet=True)
+        if guard is not None:
+            if type(values) is not np.ndarray or values.dtype != np.float64:
+                values = np.asarray(values, dtype=np.float64)
+            # only well-formed samples are checked; others go to the estimator's own step to refuse
+            if values.shape == guard.shape and (math.isfinite(values.sum()) or np.isfinite(values).all()):
+                if guard.admit(values, time):
+                    self._reset_history()
+        return raw(self, values)
+
+    step._hipkin_guarded_ = True  # type: ignore[attr-defined]
+    return step
+
+
+def _guarded_reset(raw: Callable[[Estimator], None]) -> Callable[[Estimator], None]:
+    """``reset`` of an :class:`Estimator` subclass that also restarts the stream guard."""
+
+    @functools.wraps(raw)
+    def reset(self: Estimator) -> None:
+        raw(self)
+        if type(self).reset is reset:  # not when reached through super() or from gap()
+            self._stream_guard_ = None
+
+    reset._hipkin_guarded_ = True  # type: ignore[attr-defined]
+    reset._hipkin_raw_ = raw  # type: ignore[attr-defined]
+    return reset
+
+
+def _guarded_predict(raw: Callable[..., JointAngles]) -> Callable[..., JointAngles]:
+    """``predict`` of an :class:`Estimator` subclass after the value check of :meth:`Estimator.check_input`."""
+
+    @functools.wraps(raw)
+    def predict(self: Estimator, recording: ImuRecording) -> JointAngles:
+        if type(self).predict is predict and isinstance(recording, ImuRecording):
+            check_recording(recording, f"{type(self).__name__}.predict")
+        return raw(self, recording)
+
+    predict._hipkin_guarded_ = True  # type: ignore[attr-defined]
+    return predict
+
+
 class Estimator(Stage):
     """Maps IMU channels to joint angles, in batch (:meth:`predict`) and sample by sample (:meth:`step`).
 
     Contract: after :meth:`reset`, feeding a recording's rows one by one through :meth:`step` gives the
     same numbers as :meth:`predict` on the whole recording. The first ``receptive_field - 1`` outputs of
     a sequence are flagged as warm-up.
+
+    **The input guard**, offered to every subclass (third-party ones included) unless it sets
+    ``guard_input = False``: the base class wraps the ``step``, ``reset`` and ``predict`` a subclass
+    defines, so that
+
+    * ``predict`` refuses IMU values beyond the recording's declared full scale (+5 %) or the physical
+      limits (saturated samples are a :class:`~hipkin_core.plausibility.SaturationWarning`) before the
+      subclass's own ``predict`` runs; whether a recording with gaps in its time stamps is refused is
+      the subclass's choice (the built-in estimators call :meth:`check_timeline`);
+    * ``step(values, time=None)`` runs a :class:`~hipkin_core.stream_guard.StreamGuard` on every
+      well-formed (C,) finite sample before the subclass's ``step(values)`` sees it: an impossible value
+      is refused (:class:`ValidationError`) and the history is left as it was; a ``time`` (s) more than
+      1.5 periods after the previous one — or a :meth:`gap` call — resets the history (the subclass's
+      ``reset``), and the next ``receptive_field - 1`` estimates are warm-up (:meth:`stream_status`);
+      :meth:`expect_placements` declares the live sensors' full-scale ranges. Samples of another shape or
+      with non-finite values go to the subclass's ``step`` unchecked, for it to refuse;
+    * ``reset`` also restarts the guard (its time line and counts).
+
+    A subclass writes ``step(self, values)`` and ``reset(self)`` as before (the wrapper adds ``time=``);
+    one that calls ``super().step`` / ``super().reset`` is guarded once, by its own wrapper. Opting out
+    (``guard_input = False``) leaves ``step``, ``reset`` and ``predict`` as written: the estimator then
+    answers for refusing impossible values itself (the contract kit checks it does), and ``gap()``
+    falls back to ``reset()``. The guard costs a few microseconds per ``step`` (see
+    ``benchmarks/streaming.py``).
     """
+
+    #: Whether the base class wraps this estimator's ``step``, ``reset`` and ``predict`` in the input
+    #: guard (see the class docstring); set False to opt out.
+    guard_input: ClassVar[bool] = True
+    _stream_guard_: StreamGuard | None = None
+    _expected_placements_: Mapping[str, SensorPlacement] | None = None
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if not cls.guard_input:
+            return
+        own = cls.__dict__
+        if "step" in own and not getattr(own["step"], "_hipkin_guarded_", False):
+            cls.step = _guarded_step(own["step"])  # type: ignore[method-assign]
+        if "reset" in own and not getattr(own["reset"], "_hipkin_guarded_", False):
+            cls.reset = _guarded_reset(own["reset"])  # type: ignore[method-assign, assignment]
+        if "predict" in own and not getattr(own["predict"], "_hipkin_guarded_", False):
+            cls.predict = _guarded_predict(own["predict"])  # type: ignore[method-assign]
 
     stage = StageKind.ESTIMATOR
     consumes = port("imu")
@@ -616,6 +712,70 @@ class Estimator(Stage):
                 f"{type(self).__name__}: model uses frame convention {self.frame_convention!r}, recording is in "
                 f"{recording.frame_convention!r}"
             )
+
+    # ------------------------------------------------------------------ the input guard
+    def _build_guard(self, quiet: bool = False) -> StreamGuard | None:
+        """The stream guard of this instance, made on first use from the model's channels, units, rate
+        and receptive field (``quiet``: None while those are not known yet, e.g. before ``fit``)."""
+        try:
+            guard = StreamGuard(
+                type(self).__name__,
+                self.input_channels,
+                self.input_units,
+                self.rate_hz,
+                self.receptive_field,
+                self._expected_placements_,
+            )
+        except Exception:
+            if quiet:
+                return None
+            raise
+        self._stream_guard_ = guard
+        return guard
+
+    def _reset_history(self) -> None:
+        """Forget the streaming history only (the guard keeps its time line and counts): the subclass's
+        own ``reset``."""
+        reset = type(self).reset
+        getattr(reset, "_hipkin_raw_", reset)(self)
+
+    def gap(self) -> None:
+        """Samples were lost since the last ``step``: forget the history (the next ``receptive_field - 1``
+        estimates are warm-up). ``step(values, time=t)`` does this by itself when ``t`` is more than 1.5
+        periods after the previous time stamp. Without the guard (``guard_input = False``): ``reset()``."""
+        if not self.guard_input:
+            self.reset()
+            return
+        guard = self._stream_guard_ or self._build_guard()
+        self._reset_history()
+        assert guard is not None
+        guard.gap()
+
+    def stream_status(self) -> StreamStatus:
+        """Samples since the last reset or gap, whether the newest estimate is warm-up, gaps seen,
+        saturated samples per channel and the newest time stamp."""
+        guard = self._stream_guard_ or self._build_guard()
+        assert guard is not None
+        return guard.status()
+
+    def expect_placements(self, placements: Mapping[str, SensorPlacement] | None) -> None:
+        """Declare the live sensors' placements: ``step`` then refuses values beyond their full-scale
+        ranges (+5 %) and counts values at them as saturated."""
+        self._expected_placements_ = dict(placements) if placements else None
+        guard = self._stream_guard_ or self._build_guard()
+        assert guard is not None
+        guard.expect(self._expected_placements_)
+
+    def check_input(self, recording: ImuRecording, what: str) -> None:
+        """Plausible values and a contiguous time line at the declared rate (``what``: e.g. ``predict``)."""
+        check_recording(recording, f"{type(self).__name__}.{what}")
+        self.check_timeline(recording, what)
+
+    def check_timeline(self, recording: ImuRecording, what: str) -> None:
+        """Refuse gaps in ``recording``'s time stamps and time stamps off its declared rate."""
+        owner = f"{type(self).__name__}.{what}"
+        times = recording.times
+        check_timebase(times, recording.rate_hz, lambda row: f"{owner}: sample {row} (t = {times[row]:.6g} s)")
 
     def warmup_mask(self, length: int) -> np.ndarray:
         mask = np.zeros(length, dtype=bool)

@@ -1,7 +1,8 @@
 """The checks an estimator's streaming ``step`` runs on every sample: plausible values, and time.
 
-An estimator keeps one :class:`StreamGuard` and calls :meth:`StreamGuard.admit` with each sample
-before it touches its history:
+Every :class:`~hipkin_core.stages.Estimator` keeps one :class:`StreamGuard` (the base class wraps
+``step``, unless the estimator opts out with ``guard_input = False``) and calls
+:meth:`StreamGuard.admit` with each sample before the estimator touches its history:
 
 * values beyond the physical limits (or the declared full scale, see :meth:`StreamGuard.expect`) are
   refused with a :class:`~hipkin_core.errors.ValidationError`, and the history is left as it was;
@@ -58,6 +59,8 @@ class StreamGuard:
         self._max_step = GAP_FACTOR / self.rate_hz
         self._channels = tuple(channels)
         self._units = tuple(units)
+        #: The shape of one sample, (C,).
+        self.shape = (len(self._channels),)
         self.expect(placements)
         self.gaps = 0
         self.reset()

@@ -159,6 +159,19 @@ class LyingHeaderRidge(RidgeEstimator):
         return header.model_copy(update={"rate_hz": header.rate_hz * 2})
 
 
+class TrustingRidge(RidgeEstimator):
+    """Opts out of the base class's input guard and checks nothing itself: an impossible value goes into
+    its history and its predictions."""
+
+    guard_input = False
+
+    def step(self, values):
+        return super().step(values)
+
+    def predict(self, recording):
+        return super().predict(recording)
+
+
 class ThighRidge(RidgeEstimator):
     """Uses the 12 thigh channels of the kit's 18 (a subset: no kit tags needed)."""
 
@@ -478,6 +491,7 @@ CLONING_ESTIMATOR_CHECKS = (
     "check_estimator_rejects_mismatched_input",
     "check_estimator_label_gaps",
     "check_estimator_model_header",
+    "check_estimator_refuses_impossible_values",
 )
 
 #: (plugin, the check that must catch it, other checks its defect also breaks)
@@ -498,6 +512,7 @@ BROKEN = [
     (ShortSightedRidge(**FAST), "check_estimator_receptive_field", ()),
     (UnrecognisingRidge(**FAST), "check_estimator_can_load", ()),
     (LyingHeaderRidge(**FAST), "check_estimator_model_header", ()),
+    (TrustingRidge(**FAST), "check_estimator_refuses_impossible_values", ()),
     (
         BaselessAdapter(),
         "check_adapter_example_base",

@@ -28,8 +28,9 @@ from hipkin_core.containers import (
     Session,
 )
 from hipkin_core.conventions import ANGLE_NAMES, KNOWN_UNITS
-from hipkin_core.errors import HipkinError, LayoutMismatchError, ModelMismatchError
+from hipkin_core.errors import HipkinError, LayoutMismatchError, ModelMismatchError, ValidationError
 from hipkin_core.model_header import ModelHeader, header_differences
+from hipkin_core.plausibility import ChannelLimits
 from hipkin_core.stages import (
     Adapter,
     AngleExtractor,
@@ -653,6 +654,56 @@ def check_estimator_rejects_mismatched_input(plugin: Estimator) -> None:
         ),
     ):
         assert_raises(ModelMismatchError, partial(model.predict, bad), what=f"{_name(model)}.predict({what})")
+
+
+def _impossible(model: Estimator) -> tuple[int, float]:
+    """A channel of ``model`` with a physical limit and a value far beyond it (10x)."""
+    limits = ChannelLimits.of(model.input_channels, model.input_units, None)
+    finite = np.flatnonzero(np.isfinite(limits.high) & (limits.high > 0))
+    assert finite.size, (
+        f"{_name(model)}: none of its input channels {list(model.input_channels)} (units {list(model.input_units)}) "
+        f"has a physical limit, expected IMU channels in known units"
+    )
+    col = int(finite[0])
+    return col, float(limits.high[col]) * 10.0
+
+
+@check_for(Estimator)
+def check_estimator_refuses_impossible_values(plugin: Estimator) -> None:
+    """A value 10x beyond its channel's physical limit is refused with ValidationError, by ``step`` —
+    leaving the history as it was (later outputs equal those of the stream without it, ±1e-6) — and
+    by ``predict``."""
+    model = _fitted(plugin)
+    name = _name(model)
+    recording = _held_out(plugin, 2 * int(model.receptive_field) + 20).select(model.input_channels)
+    col, value = _impossible(model)
+    channel = model.input_channels[col]
+    cut = len(recording) // 2
+    reference = _stream(model, recording)
+    model.reset()
+    streamed = [model.step(row) for row in recording.values[:cut]]
+    bad = np.array(recording.values[cut], dtype=np.float64)
+    bad[col] = value
+    assert_raises(
+        ValidationError,
+        partial(model.step, bad),
+        what=f"{name}.step(a sample with {channel!r} = {value:g}, beyond its physical limit)",
+    )
+    streamed += [model.step(row) for row in recording.values[cut:]]
+    assert_close(
+        np.array(streamed),
+        reference,
+        atol=1e-6,
+        what=f"{name}.step after refusing an impossible sample, against the stream without it (the history must "
+        f"be left as it was)",
+    )
+    values = np.array(recording.values)
+    values[cut, col] = value
+    assert_raises(
+        ValidationError,
+        partial(model.predict, recording.replace(values=values)),
+        what=f"{name}.predict(a recording with {channel!r} = {value:g} at sample {cut}, beyond its physical limit)",
+    )
 
 
 @check_for(Estimator, needs_fit=True)

@@ -141,20 +141,16 @@ class RidgeEstimator(GuardedInput, Estimator):
     def predict(self, recording: ImuRecording) -> JointAngles:
         self._require_fitted()
         self.check_compatible(recording)
-        self.check_input(recording, "predict")
+        self.check_timeline(recording, "predict")
         values = self._linear(self._features.batch(recording.select(self.channels).values))
         return self._angles(values, recording, definition="ridge")
 
-    def _reset_history(self) -> None:
+    def reset(self) -> None:
         self._primed = False
 
-    def reset(self) -> None:
-        self._reset_history()
-        self._forget_stream()
-
-    def step(self, values: np.ndarray, time: float | None = None) -> np.ndarray:
-        """One sample (C,) of ``input_channels`` → the newest estimate; ``time`` (s), if given, is checked
-        for gaps (a gap resets the history: see :mod:`hipkin_plugins.estimators.guarded`)."""
+    def step(self, values: np.ndarray) -> np.ndarray:
+        """One sample (C,) of ``input_channels`` → the newest estimate (the base class adds ``time=`` and
+        the input guard: see :class:`~hipkin_core.stages.Estimator`)."""
         self._require_fitted()
         sample = np.asarray(values, dtype=np.float64)
         if sample.shape != (len(self.channels),) or not np.isfinite(sample).all():
@@ -162,7 +158,6 @@ class RidgeEstimator(GuardedInput, Estimator):
                 f"RidgeEstimator.step: expected {len(self.channels)} finite values in the order of "
                 f"input_channels, found shape {sample.shape}"
             )
-        self._admit(sample, time)
         if not self._primed:
             self._window[:] = sample[:, None]
             self._primed = True

@@ -39,7 +39,6 @@ import onnxruntime as ort
 from hipkin_core.containers import ImuRecording, JointAngles, Session
 from hipkin_core.errors import HipkinError, ValidationError
 from hipkin_core.stages import Estimator
-from hipkin_plugins.estimators.guarded import GuardedInput
 from hipkin_plugins.estimators.onnx_format import FORMAT, FORMAT_VERSION, METADATA_FILE, sha256_file
 
 #: Steps between two re-alignments of the ring buffers (rounded up to a multiple of every dilation).
@@ -342,7 +341,7 @@ class RingRunner(_Runner):
 # ---------------------------------------------------------------------------------------- estimator
 
 
-class TcnOnnxEstimator(GuardedInput, Estimator):
+class TcnOnnxEstimator(Estimator):
     """A trained TCN exported to ONNX, run with onnxruntime: inference only (train with ``tcn``, then
     ``hipkin export``). ``path``: the export folder (or its ``model.json``)."""
 
@@ -431,7 +430,7 @@ class TcnOnnxEstimator(GuardedInput, Estimator):
     # ------------------------------------------------------------------ inference
     def predict(self, recording: ImuRecording) -> JointAngles:
         self.check_compatible(recording)
-        self.check_input(recording, "predict")
+        self.check_timeline(recording, "predict")
         x = np.ascontiguousarray(recording.select(self._channels).values.T, dtype=np.float32)[None]
         if x.shape[2] == 0:
             values = np.zeros((0, len(self._outputs)))
@@ -457,27 +456,16 @@ class TcnOnnxEstimator(GuardedInput, Estimator):
         step = self._meta.get("step") or {}
         return PackedRunner(open_session(self._folder / self._meta["files"]["step"], step.get("inputs")), self._meta)
 
-    def _reset_history(self) -> None:
-        self._streaming().reset()
-
     def reset(self) -> None:
         """Forget the history (zero state). Also builds the streaming session on first use, so call it
         before a real-time loop."""
-        self._reset_history()
-        self._forget_stream()
+        self._streaming().reset()
 
-    def step(self, values: np.ndarray, time: float | None = None) -> np.ndarray:
-        """One sample (C,) of ``input_channels`` → the newest estimate (float64). ``time`` (s), if given, is
-        checked: a time stamp more than 1.5 periods after the previous one resets the history (see
-        :mod:`hipkin_plugins.estimators.guarded`); impossible values are refused, the state untouched."""
-        runner = self._runner or self._streaming()
-        if type(values) is not np.ndarray:
-            values = np.asarray(values, dtype=np.float64)
-        if values.shape == runner._shape:  # else runner.step raises naming the shape
-            guard = self._stream_guard_ or self._guard()
-            if guard.admit(values, time):
-                runner.reset()
-        return runner.step(values)
+    def step(self, values: np.ndarray) -> np.ndarray:
+        """One sample (C,) of ``input_channels`` → the newest estimate (float64); the base class adds
+        ``time=`` and the input guard (impossible values refused with the state untouched, gaps reset
+        the history: see :class:`~hipkin_core.stages.Estimator`)."""
+        return (self._runner or self._streaming()).step(values)
 
     def get_state(self) -> np.ndarray:
         """The streaming history as the packed state (1, S) float32 of ``tcn_step.onnx`` (a copy)."""

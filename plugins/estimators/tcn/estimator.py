@@ -425,22 +425,18 @@ class TcnEstimator(GuardedInput, Estimator):
     def predict(self, recording: ImuRecording) -> JointAngles:
         network = self._require_fitted()
         self.check_compatible(recording)
-        self.check_input(recording, "predict")
+        self.check_timeline(recording, "predict")
         x = torch.from_numpy(np.array(recording.select(self._channels).values.T, order="C"))[None]
         with torch.no_grad():
             values = network(x)[0].T.numpy()
         return self._angles(np.array(values), recording, definition="tcn")
 
-    def _reset_history(self) -> None:
+    def reset(self) -> None:
         self._state = None
 
-    def reset(self) -> None:
-        self._reset_history()
-        self._forget_stream()
-
-    def step(self, values: np.ndarray, time: float | None = None) -> np.ndarray:
-        """One sample (C,) of ``input_channels`` → the newest estimate; ``time`` (s), if given, is checked
-        for gaps (a gap resets the history: see :mod:`hipkin_plugins.estimators.guarded`)."""
+    def step(self, values: np.ndarray) -> np.ndarray:
+        """One sample (C,) of ``input_channels`` → the newest estimate (the base class adds ``time=`` and
+        the input guard: see :class:`~hipkin_core.stages.Estimator`)."""
         network = self._require_fitted()
         sample = np.asarray(values, dtype=np.float64)
         if sample.shape != (len(self._channels),) or not np.isfinite(sample).all():
@@ -448,7 +444,6 @@ class TcnEstimator(GuardedInput, Estimator):
                 f"TcnEstimator.step: expected {len(self._channels)} finite values in the order of "
                 f"input_channels, found shape {sample.shape}"
             )
-        self._admit(sample, time)
         if self._state is None:
             self._state = network.initial_state()
         out, self._state = network.step(torch.from_numpy(sample.copy()), self._state)
