@@ -46,6 +46,7 @@ from hipkin_core.containers import (
     TrackReport,
 )
 from hipkin_core.errors import LayoutMismatchError, ValidationError
+from hipkin_core.label_cache import LabelCache, digest
 from hipkin_core.remap import to_layout
 from hipkin_core.resample import align_labels
 from hipkin_core.stages import (
@@ -368,19 +369,29 @@ class LabellingChain:
         )
 
     # ------------------------------------------------------------------ running
-    def run(self, video: Video, *, progress: Progress | None = None) -> VideoLabels:
-        """Label ``video``: detection and tracking, pose, 3D, angles, filter."""
+    def run(self, video: Video, *, progress: Progress | None = None, cache: LabelCache | None = None) -> VideoLabels:
+        """Label ``video``: detection and tracking, pose, 3D, angles, filter.
+
+        ``cache``: a :class:`~hipkin_core.label_cache.LabelCache` of this video; frames whose detections or
+        2D keypoints it holds are not computed again, and what is computed is appended to it (flushed
+        even when a stage fails), so an interrupted run resumes."""
         report = progress or (lambda step, done, total: None)
         total = len(video) if hasattr(video, "__len__") else None  # type: ignore[arg-type]
-        detections = self._detect(video, report, total)
-        if not detections:
-            raise ValidationError(f"{video.source}: the video has no frames")
-        track = self._track(detections)
-        report("tracking", len(detections), len(detections))
-        keypoints2d = None
-        if "pose2d" in self.stages:
-            keypoints2d = self._pose2d(video, track)
-            report("pose2d", len(track), len(track))
+        if total is None and isinstance(getattr(video, "frame_count", None), int) and video.frame_count > 0:  # type: ignore[attr-defined]
+            total = -(-video.frame_count // int(getattr(video, "stride", 1)))  # type: ignore[attr-defined]
+        try:
+            detections = self._detect(video, report, total, cache)
+            if not detections:
+                raise ValidationError(f"{video.source}: the video has no frames")
+            track = self._track(detections)
+            report("tracking", len(detections), len(detections))
+            keypoints2d = None
+            if "pose2d" in self.stages:
+                keypoints2d = self._pose2d(video, track, cache, report)
+                report("pose2d", len(track), len(track))
+        finally:
+            if cache is not None:
+                cache.flush()
         keypoints3d = None
         if "lifter" in self.stages:
             keypoints3d = self._lift(keypoints2d)
@@ -425,29 +436,34 @@ class LabellingChain:
             "tracking": tracking,
             "stages": self.describe(),
         }
+        if cache is not None:
+            provenance["cache"] = {"folder": str(cache.folder), "segments": cache.summary()}
         rotation = getattr(video, "rotation", None)
         if isinstance(rotation, int):
             provenance["video"]["rotation_deg"] = rotation  # type: ignore[index]
         return VideoLabels(angles, unfiltered, track, keypoints2d, keypoints3d, provenance, tuple(detections))
 
-    def _detect(self, video: Video, report: Progress, total: int | None) -> list[Detections]:
+    def _detect(
+        self, video: Video, report: Progress, total: int | None, cache: LabelCache | None = None
+    ) -> list[Detections]:
         entry = self.stages["detector"]
         detector: Detector = entry.stage  # type: ignore[assignment]
-        out: list[Detections] = []
-        images: list[np.ndarray] = []
-        times: list[float] = []
+        records = None if cache is None else cache.segment("detections", {**entry.record(), "batch": self.batch_size})
+        out: list[Detections | None] = []
+        pending: list[tuple[int, np.ndarray, float]] = []
 
         def flush() -> None:
-            if not images:
+            if not pending:
                 return
-            found = detector.detect_batch(images, times)
+            images = [image for _, image, _ in pending]
+            found = detector.detect_batch(images, [time for _, _, time in pending])
             _expect(
                 isinstance(found, list) and len(found) == len(images),
                 entry,
                 f"a list of {len(images)} Detections",
                 found,
             )
-            for image, time, item in zip(images, times, found):
+            for (index, image, time), item in zip(pending, found):
                 _expect(isinstance(item, Detections), entry, "Detections", item)
                 _expect(
                     item.image_size == (image.shape[1], image.shape[0]),
@@ -455,18 +471,28 @@ class LabellingChain:
                     f"image_size {(image.shape[1], image.shape[0])}",
                     item.image_size,
                 )
-                out.append(item.replace(time=time) if item.time != time else item)
-            images.clear()
-            times.clear()
+                out[index] = item.replace(time=time) if item.time != time else item
+                if records is not None:
+                    records.put(index, np.concatenate([[time, len(item)], item.boxes.ravel(), item.scores]))
+            pending.clear()
             report("detection", len(out), total)
 
         for frame in video:
-            images.append(frame.image)
-            times.append(frame.time)
-            if len(images) >= self.batch_size:
+            size = (frame.image.shape[1], frame.image.shape[0])
+            cached = None if records is None else records.get(len(out))
+            if cached is not None and cached[0] == frame.time:
+                count = int(cached[1])
+                out.append(
+                    Detections(cached[2 : 2 + 4 * count].reshape(count, 4), cached[2 + 4 * count :], size, frame.time)
+                )
+                continue
+            pending.append((len(out), frame.image, frame.time))
+            out.append(None)
+            if len(pending) >= self.batch_size:
                 flush()
         flush()
-        return out
+        report("detection", len(out), len(out))
+        return [item for item in out if item is not None]
 
     def _track(self, detections: list[Detections]) -> BoxTrack:
         entry = self.stages["tracker"]
@@ -481,10 +507,15 @@ class LabellingChain:
         _expect(np.allclose(track.times, times, rtol=0, atol=1e-9), entry, "the frames' time stamps", "other times")
         return track
 
-    def _pose2d(self, video: Video, track: BoxTrack) -> Keypoints2D:
+    def _pose2d(
+        self, video: Video, track: BoxTrack, cache: LabelCache | None = None, report: Progress | None = None
+    ) -> Keypoints2D:
         entry = self.stages["pose2d"]
         pose: Pose2D = entry.stage  # type: ignore[assignment]
-        keypoints = pose.estimate_video(video, track, batch_size=self.batch_size)
+        if cache is not None and type(pose).estimate_video is Pose2D.estimate_video:
+            keypoints = self._pose2d_cached(video, track, cache, report or (lambda step, done, total: None))
+        else:  # a stage with its own video loop (e.g. temporal) is run whole
+            keypoints = pose.estimate_video(video, track, batch_size=self.batch_size)
         _expect(
             isinstance(keypoints, Keypoints2D) and len(keypoints) == len(track),
             entry,
@@ -498,6 +529,48 @@ class LabellingChain:
             keypoints.layout.name,
         )
         return keypoints
+
+    def _pose2d_cached(self, video: Video, track: BoxTrack, cache: LabelCache, report: Progress) -> Keypoints2D:
+        """:meth:`Pose2D.estimate_video`, frame by frame through ``cache``."""
+        entry = self.stages["pose2d"]
+        pose: Pose2D = entry.stage  # type: ignore[assignment]
+        config = {
+            **entry.record(),
+            "batch": self.batch_size,
+            "tracker": self.stages["tracker"].record(),
+            "track": digest(np.concatenate([np.nan_to_num(track.boxes, nan=-1.0), track.found[:, None]], axis=1)),
+        }
+        records = cache.segment("pose2d", config)
+        shape = (pose.layout.num_joints, 3)
+        out = np.full((len(track), *shape), np.nan)
+        out[..., 2] = 0.0
+        pending: list[tuple[int, np.ndarray]] = []
+
+        def flush() -> None:
+            if not pending:
+                return
+            results = pose.estimate_batch([image for _, image in pending], [track.boxes[i : i + 1] for i, _ in pending])
+            _expect(len(results) == len(pending), entry, f"a list of {len(pending)} keypoint arrays", results)
+            for (index, _), keypoints in zip(pending, results):
+                out[index] = np.asarray(keypoints, dtype=float)[0]
+                records.put(index, out[index])
+            pending.clear()
+            report("pose2d", index + 1, len(track))
+
+        for frame in video:
+            if frame.index >= len(track):
+                break
+            if not track.found[frame.index]:
+                continue
+            cached = records.get(frame.index)
+            if cached is not None and cached.size == out[frame.index].size:
+                out[frame.index] = cached.reshape(shape)
+                continue
+            pending.append((frame.index, frame.image))
+            if len(pending) >= self.batch_size:
+                flush()
+        flush()
+        return Keypoints2D(out, pose.layout, fps=video.fps, image_size=track.image_size, times=track.times)
 
     def _lift(self, keypoints2d: Keypoints2D | None) -> Keypoints3D:
         entry = self.stages["lifter"]

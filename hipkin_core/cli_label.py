@@ -1,0 +1,452 @@
+"""``hipkin label VIDEO``: joint-angle labels from a video, on the core labelling driver.
+
+Stages by name (``--detector``, ``--tracker``, ``--pose2d``, ``--lifter``, ``--pose3d``, ``--angles``,
+``--filter``; ``none`` drops an optional one), ``--set STAGE.KEY=VALUE`` (JSON values), a TOML
+:class:`~hipkin_core.labelling.LabellingConfig` (``--config``) or a preset (``--preset default|paper``).
+Everything is checked before a frame is decoded: the output folder (refused if it holds files, unless
+``--force``), the video, the names and kinds of the stages, the weights they need. When the paper
+chain's weights are absent the command says which and stops, unless ``--allow-random-weights``: then
+ViTPose runs with random weights and stages without a random mode run the offline weights instead,
+each substitution printed and recorded, and the provenance marks the labels as meaningless.
+
+Outputs in ``--out DIR``: ``labels.csv``, ``labels.mot``, ``provenance.json``, ``overlay.mp4``
+(``--no-overlay`` skips it), ``angles.png`` (skipped, with a note, without matplotlib), and
+``.cache/`` — the per-frame detections and 2D keypoints (:mod:`hipkin_core.label_cache`). While a run
+works, the cache lives beside the output (``.DIR.cache``), so a run that is interrupted resumes from
+it when started again with the same video, stages and ``--out``. See docs/label.md.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import shutil
+import time
+import warnings
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import numpy as np
+import typer
+from pydantic import ValidationError as PydanticValidationError
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from hipkin_core.errors import HipkinError, ValidationError
+from hipkin_core.labelling import (
+    _ROLE_KINDS,
+    ROLES,
+    ChainStage,
+    LabellingChain,
+    LabellingConfig,
+    StageChoice,
+    _pydantic_message,
+)
+from hipkin_core.outputs import check_output_folder, output_folder, reporting_os_errors
+from hipkin_core.weights import MissingWeightsError
+
+console = Console()
+errors = Console(stderr=True)
+
+#: Roles a chain can go without; ``--lifter none`` etc.
+OPTIONAL_ROLES = ("pose2d", "lifter", "pose3d", "filter")
+
+#: The library's offline default, chosen by measurement on the sample clip (docs/label.md): the
+#: shipped YOLO11n-pose weights detect and estimate 2D keypoints; sagittal-2d angles on a side view
+#: (the sim lifter + paper-3d gave knee peaks of about 15 deg there, not walking-like).
+DEFAULT_PRESET: dict[str, Any] = {
+    "detector": {"name": "yolov8", "params": {"weights": "yolo11n-pose"}},
+    "tracker": {"name": "iou", "params": {"select": "moving"}},
+    "pose2d": {"name": "yolo-pose", "params": {"weights": "yolo11n-pose"}},
+    "angles": "sagittal-2d",
+    "filter": "savgol",
+    "batch_size": 8,
+}
+#: The paper's chain: YOLOv8 → ViTPose-B → VideoPose3D (COCO input) → paper-3d → Savitzky-Golay over
+#: 50 frames, order 4. The savgol plugin rounds an even window up to the next odd one with a warning
+#: (an even window would shift the output by half a sample), so 51 frames run.
+PAPER_PRESET: dict[str, Any] = {
+    "detector": {"name": "yolov8", "params": {"weights": "yolov8n"}},
+    "tracker": {"name": "iou", "params": {"select": "moving"}},
+    "pose2d": {"name": "vitpose-base", "params": {}},
+    "lifter": {"name": "videopose3d", "params": {"weights": "videopose3d-h36m-detectron-coco"}},
+    "angles": "paper-3d",
+    "filter": {"name": "savgol", "params": {"window": 50, "polyorder": 4}},
+    "batch_size": 8,
+}
+PRESETS = {"default": DEFAULT_PRESET, "paper": PAPER_PRESET}
+
+#: With --allow-random-weights, what runs in place of weights that are absent (by the weights option
+#: of the stage): ViTPose has a random mode; YOLO and VideoPose3D do not, so the offline weights run.
+_STAND_INS = {"detector": "yolo11n-pose", "pose2d": "random", "lifter": "videopose3d-sim"}
+
+#: The keypoints each angle column depends on (their lowest score is the column's confidence).
+_ANGLE_JOINTS = {
+    "hip_flexion": ("shoulder", "hip", "knee"),
+    "knee_flexion": ("hip", "knee", "ankle"),
+}
+
+VideoArg = Annotated[Path, typer.Argument(help="The video to label (MP4, MOV, AVI, ...).")]
+StageOpt = Annotated[Optional[str], typer.Option(help="Stage by registry name (replaces the preset's).")]
+
+
+def register(app: typer.Typer) -> None:
+    app.command("label")(label)
+
+
+@reporting_os_errors
+def label(
+    video: VideoArg,
+    out: Annotated[Path, typer.Option(help="Folder for the labels (new, or empty; see --force).")],
+    preset: Annotated[str, typer.Option(help="Chain to start from: default (offline) or paper.")] = "default",
+    config: Annotated[Optional[Path], typer.Option(help="A TOML LabellingConfig (instead of --preset).")] = None,
+    detector: StageOpt = None,
+    tracker: StageOpt = None,
+    pose2d: StageOpt = None,
+    lifter: StageOpt = None,
+    pose3d: StageOpt = None,
+    angles: StageOpt = None,
+    filter: StageOpt = None,  # noqa: A002 - the option is --filter
+    set_: Annotated[
+        Optional[list[str]], typer.Option("--set", help="Stage parameter STAGE.KEY=VALUE (JSON values).")
+    ] = None,
+    stride: Annotated[int, typer.Option(help="Label every n-th frame.")] = 1,
+    start: Annotated[float, typer.Option(help="First second of the video to label.")] = 0.0,
+    stop: Annotated[Optional[float], typer.Option(help="Second of the video to stop at (default: the end).")] = None,
+    allow_random_weights: Annotated[
+        bool,
+        typer.Option(
+            "--allow-random-weights",
+            help="Run stages whose weights are absent with random (ViTPose) or offline stand-in weights; the "
+            "labels are marked meaningless.",
+        ),
+    ] = False,
+    overlay: Annotated[bool, typer.Option("--overlay/--no-overlay", help="Write overlay.mp4.")] = True,
+    cache: Annotated[bool, typer.Option("--cache/--no-cache", help="Keep and reuse the per-frame cache.")] = True,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing --out folder.")] = False,
+) -> None:
+    """Label VIDEO: detector → tracker → 2D pose (→ lifter | monocular 3D) → angles → filter."""
+    from hipkin_core.video import VideoFile
+
+    check_output_folder(out, force=force)
+    named = dict(zip(ROLES, (detector, tracker, pose2d, lifter, pose3d, angles, filter)))
+    chosen = build_config(preset, config, named, set_ or [])
+    if stride < 1:
+        raise ValidationError(f"--stride: expected an integer >= 1, found {stride}")
+    clip = VideoFile(video, stride=stride, start_s=start, stop_s=stop)
+    chain, notes = build_chain(chosen, allow_random_weights=allow_random_weights)
+    console.print(f"chain: {chain!r}", highlight=False)
+    _report_video(clip)
+    for note in notes["messages"]:
+        console.print(f"[yellow]{note}[/]", highlight=False)
+    working = out.parent / f".{out.name}.cache"
+    with output_folder(out, force=force, what="labels folder") as tmp:
+        if cache and (out / ".cache").is_dir() and not working.exists():
+            os.replace(out / ".cache", working)  # a --force rerun reuses the previous run's cache
+        frame_cache = _open_cache(working, clip) if cache else None
+        started = time.perf_counter()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            labels = _run(chain, clip, frame_cache)
+        seconds = time.perf_counter() - started
+        for warning in _unique(caught):
+            console.print(f"[yellow]warning:[/] {warning}", highlight=False)
+        _check_subject(labels, video)
+        _check_short(chain, labels, video)
+        provenance = {
+            **labels.provenance,
+            "command": "hipkin label",
+            "preset": None if config else preset,
+            "config": str(config) if config else None,
+            "weights": weights_records(chain),
+            "meaningful": not notes["meaningless"],
+            "substituted": notes["substituted"],
+            "warnings": _unique(caught),
+            "seconds": round(seconds, 3),
+        }
+        if "cache" in provenance:
+            provenance["cache"] = {**provenance["cache"], "folder": ".cache (in the --out folder)"}
+        if notes["meaningless"]:
+            provenance["meaningless_because"] = notes["meaningless"]
+        write_outputs(tmp, clip, labels, provenance, overlay=overlay)
+        if frame_cache is not None:
+            os.replace(working, tmp / ".cache")
+    if not cache:
+        shutil.rmtree(working, ignore_errors=True)
+    fps = len(labels.track) / seconds if seconds > 0 else math.inf
+    console.print(f"labelled {len(labels.track)} frames in {seconds:.1f} s ({fps:.1f} frames/s); wrote {out}")
+    if notes["meaningless"]:
+        console.print("[bold yellow]these labels are meaningless (random weights); see provenance.json[/]")
+
+
+# ---------------------------------------------------------------------------------------------- config
+def build_config(preset: str, config: Path | None, named: dict[str, str | None], sets: list[str]) -> LabellingConfig:
+    """The chain's config: a preset or a TOML file, then stage names, then ``--set`` parameters."""
+    if config is not None:
+        base = LabellingConfig.from_toml(config).model_dump()
+    elif preset in PRESETS:
+        base = LabellingConfig.model_validate(PRESETS[preset]).model_dump()
+    else:
+        raise ValidationError(f"--preset {preset!r}: unknown; expected one of {', '.join(PRESETS)}")
+    for role, name in named.items():
+        if name is None:
+            continue
+        if name.lower() == "none":
+            if role not in OPTIONAL_ROLES:
+                raise ValidationError(f"--{role} none: a chain needs a {role} stage")
+            base[role] = None
+        else:
+            base[role] = {"name": name, "params": {}}
+    for item in sets:
+        role, key, value = _parse_set(item)
+        if base.get(role) is None:
+            raise ValidationError(f"--set {item}: the chain has no {role} stage")
+        base[role] = {**base[role], "params": {**base[role]["params"], key: value}}
+    if base.get("filter") is None:
+        base["filter"] = False
+    try:
+        return LabellingConfig.model_validate(base)
+    except PydanticValidationError as error:
+        raise ValidationError(f"the labelling chain: {_pydantic_message(error)}") from None
+
+
+def _parse_set(item: str) -> tuple[str, str, Any]:
+    target, sep, raw = item.partition("=")
+    role, dot, key = target.partition(".")
+    if not sep or not dot or not key:
+        raise ValidationError(f"--set {item!r}: expected STAGE.KEY=VALUE, e.g. filter.window_s=0.3")
+    if role not in ROLES:
+        raise ValidationError(f"--set {item!r}: unknown stage {role!r}; expected one of {', '.join(ROLES)}")
+    try:
+        value = json.loads(raw)
+    except json.JSONDecodeError:
+        value = raw
+    return role, key, value
+
+
+def build_chain(config: LabellingConfig, *, allow_random_weights: bool, registry: Any = None) -> tuple[Any, dict]:
+    """The chain of ``config``, each stage by name; stages whose weights are absent are refused, or with
+    ``allow_random_weights`` built with stand-in weights (recorded in the returned notes)."""
+    from hipkin_core.plugins import get_registry
+
+    registry = registry or get_registry()
+    notes: dict[str, Any] = {"messages": [], "substituted": [], "meaningless": []}
+    missing: list[str] = []
+    stages: dict[str, ChainStage] = {}
+    for role in ROLES:
+        choice: StageChoice | None = getattr(config, role)
+        if choice is None:
+            continue
+        spec = _spec(registry, _ROLE_KINDS[role], role, choice.name)
+        try:
+            stage = spec.create(**choice.params)
+        except MissingWeightsError as error:
+            stand_in = _STAND_INS.get(role)
+            if not allow_random_weights or stand_in is None:
+                missing.append(f"{role} {choice.name}: {error}")
+                continue
+            stage = spec.create(**{**choice.params, "weights": stand_in})
+            wanted = choice.params.get("weights", "its default weights")
+            notes["substituted"].append({"role": role, "stage": choice.name, "wanted": wanted, "ran": stand_in})
+            notes["messages"].append(f"{role} {choice.name}: {wanted} absent; ran with {stand_in} weights instead")
+            notes["meaningless"].append(f"{role} {choice.name} ran with {stand_in} weights, not {wanted}")
+        stages[role] = ChainStage(role, stage, spec.name, spec.plugin, spec.distribution, spec.version)
+    if missing:
+        raise MissingWeightsError(
+            "the chain's weights are not on this machine — "
+            + " | ".join(missing)
+            + " — get them, or pass --allow-random-weights to run stand-ins (labels marked meaningless), or use "
+            "--preset default (offline)"
+        )
+    return LabellingChain(batch_size=config.batch_size, **stages), notes
+
+
+def _spec(registry: Any, kind: Any, role: str, name: str) -> Any:
+    from hipkin_core.errors import PluginNotFoundError
+
+    try:
+        return registry.spec(kind, name)
+    except PluginNotFoundError:
+        others = [f"a {s.stage.value}" for s in registry.find(name)]
+        if others:
+            raise ValidationError(f"--{role} {name}: {name!r} is {' and '.join(others)} stage, not a {role}") from None
+        known = ", ".join(sorted(s.name for s in registry.list(kind))) or "none installed"
+        raise ValidationError(f"--{role} {name}: no {role} stage named {name!r}; installed: {known}") from None
+
+
+def weights_records(chain: Any) -> list[dict[str, Any]]:
+    """Per stage with weights: the name it was given, the file that ran and its SHA-256."""
+    from hipkin_core.weights import sha256_file
+
+    out = []
+    for role in ROLES:
+        entry = chain.stages.get(role)
+        if entry is None:
+            continue
+        params = entry.stage.get_params()
+        path = getattr(entry.stage, "weights_file", None)
+        if "weights" not in params and path is None:
+            continue
+        record: dict[str, Any] = {"role": role, "stage": entry.name, "weights": str(params.get("weights"))}
+        if getattr(entry.stage, "random_weights", False) or params.get("weights") == "random":
+            record["random"] = True
+        if isinstance(path, (str, Path)) and Path(path).is_file():
+            record["file"] = str(path)
+            record["sha256"] = sha256_file(Path(path))
+        out.append(record)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- running
+def _open_cache(folder: Path, clip: Any) -> Any:
+    from hipkin_core.label_cache import LabelCache, video_identity
+
+    identity = video_identity(
+        clip.path,
+        frame_count=clip.frame_count,
+        stride=clip.stride,
+        start_s=clip.start_s,
+        stop_s=clip.stop_s,
+        rotation=clip.rotation,
+    )
+    return LabelCache(folder, identity)
+
+
+def _run(chain: Any, clip: Any, frame_cache: Any) -> Any:
+    columns = (TextColumn("{task.description:<10}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
+    with Progress(*columns, console=console, transient=not console.is_terminal) as bars:
+        tasks: dict[str, Any] = {}
+
+        def progress(step: str, done: int, total: int | None) -> None:
+            if step not in tasks:
+                tasks[step] = bars.add_task(step, total=total)
+            bars.update(tasks[step], completed=done, total=total)
+
+        return chain.run(clip, progress=progress, cache=frame_cache)
+
+
+def _report_video(clip: Any) -> None:
+    if getattr(clip, "rotation", 0):
+        console.print(
+            f"[yellow]{clip.path}: a rotated phone video; frames turned {clip.rotation} degrees clockwise upright[/]"
+        )
+
+
+def _check_short(chain: Any, labels: Any, video: Path) -> None:
+    entry = chain.stages.get("lifter")
+    describe = getattr(entry.stage, "describe", None) if entry is not None else None
+    field = describe().get("receptive_field") if callable(describe) else None
+    if isinstance(field, int) and len(labels.track) < field:
+        console.print(
+            f"[yellow]{video}: {len(labels.track)} frames, fewer than the lifter's receptive field ({field}); its "
+            "edge padding (first/last pose repeated) fills the rest, so 3D poses near the ends are less sure[/]"
+        )
+
+
+def _check_subject(labels: Any, video: Path) -> None:
+    found = int(labels.track.found.sum())
+    if found == 0:
+        raise HipkinError(f"{video}: no person was detected in any of its {len(labels.track)} frames; no labels")
+    times = np.asarray(labels.track.times)
+    steps = np.diff(times)
+    if steps.size and np.median(steps) > 0 and (steps.max() - steps.min()) > 0.25 * np.median(steps):
+        console.print(
+            f"[yellow]{video}: variable frame rate (frame steps {steps.min() * 1000:.1f}–{steps.max() * 1000:.1f} ms);"
+            " the labels keep each frame's own time stamp[/]"
+        )
+
+
+def _unique(caught: list[warnings.WarningMessage]) -> list[str]:
+    seen: list[str] = []
+    for item in caught:
+        text = f"{item.category.__name__}: {item.message}"
+        if text not in seen:
+            seen.append(text)
+    return seen
+
+
+# ---------------------------------------------------------------------------------------------- outputs
+def confidences(labels: Any) -> dict[str, np.ndarray]:
+    """Per angle column: the lowest 2D keypoint score of the joints it depends on (0 where the subject
+    was not detected), when the chain produced 2D keypoints."""
+    keypoints = labels.keypoints2d
+    if keypoints is None or keypoints.scores is None:
+        return {}
+    joints = list(keypoints.layout.joints)
+    scores = np.nan_to_num(np.asarray(keypoints.scores, dtype=float), nan=0.0)
+    out = {}
+    for column in labels.angles.columns:
+        side, _, kind = column.partition("_")
+        names = [f"{side}_{joint}" for joint in _ANGLE_JOINTS.get(kind, ())]
+        if not names or not all(name in joints for name in names):
+            continue
+        value = scores[:, [joints.index(name) for name in names]].min(axis=1)
+        out[f"{column}_confidence"] = np.where(labels.track.found & ~labels.track.interpolated, value, 0.0)
+    return out
+
+
+def write_outputs(folder: Path, clip: Any, labels: Any, provenance: dict[str, Any], *, overlay: bool) -> None:
+    """labels.csv, labels.mot, provenance.json, overlay.mp4 and angles.png in ``folder``."""
+    from hipkin_core.sessions.opensim import write_mot
+
+    _write_csv(folder / "labels.csv", labels)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        write_mot(labels.angles, folder / "labels.mot", name=Path(clip.source).stem)
+    provenance["mot_notes"] = _unique(caught)
+    written = ["labels.csv", "labels.mot"]
+    if overlay:
+        from hipkin_core.overlay import write_overlay
+
+        write_overlay(clip, labels, folder / "overlay.mp4")
+        written.append("overlay.mp4")
+    try:
+        plot_angles(labels, folder / "angles.png", title=Path(clip.source).name)
+        written.append("angles.png")
+    except HipkinError as error:  # matplotlib absent
+        console.print(f"[yellow]angles.png skipped: {error}[/]")
+        provenance["plot"] = f"skipped: {error}"
+    provenance["files"] = [*written, "provenance.json"]
+    (folder / "provenance.json").write_text(json.dumps(provenance, indent=2, default=repr), encoding="utf-8")
+
+
+def _write_csv(path: Path, labels: Any) -> None:
+    track = labels.track
+    extra = confidences(labels)
+    state = np.where(track.interpolated, "interpolated", np.where(track.found, "detected", "missing"))
+    with open(path, "w", newline="", encoding="utf-8") as handle:
+        writer = csv.writer(handle)
+        writer.writerow(["time_s", *labels.angles.columns, *extra, "subject"])
+        for row, (t, values) in enumerate(zip(labels.angles.times, labels.angles.values)):
+            shown = ["" if not np.isfinite(v) else f"{v:.3f}" for v in values]
+            writer.writerow([f"{t:.4f}", *shown, *(f"{c[row]:.3f}" for c in extra.values()), state[row]])
+
+
+def plot_angles(labels: Any, path: Path, *, title: str) -> Path:
+    """The filtered angles (lines) over the unfiltered ones (dots), hips above knees."""
+    from hipkin_core.plots import _pyplot
+
+    plt = _pyplot()
+    figure, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    for column_index, column in enumerate(labels.angles.columns):
+        axis = axes[0] if "hip" in column else axes[1]
+        colour = "tab:blue" if column.startswith("left") else "tab:red"
+        axis.plot(
+            labels.unfiltered.times, labels.unfiltered.values[:, column_index], ".", ms=2, color=colour, alpha=0.4
+        )
+        axis.plot(labels.angles.times, labels.angles.values[:, column_index], color=colour, label=column)
+    for axis, name in zip(axes, ("hip flexion (deg)", "knee flexion (deg)")):
+        axis.set_ylabel(name)
+        axis.grid(alpha=0.3)
+        axis.legend(loc="upper right", fontsize=8)
+    axes[1].set_xlabel("video time (s)")
+    axes[0].set_title(title)
+    figure.tight_layout()
+    figure.savefig(path, dpi=100)
+    plt.close(figure)
+    return path
+
+
+__all__ = ["PRESETS", "build_chain", "build_config", "confidences", "label", "register", "weights_records"]
