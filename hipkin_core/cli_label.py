@@ -136,7 +136,10 @@ def label(
     if stride < 1:
         raise ValidationError(f"--stride: expected an integer >= 1, found {stride}")
     clip = VideoFile(video, stride=stride, start_s=start, stop_s=stop)
-    chain, notes = build_chain(chosen, allow_random_weights=allow_random_weights)
+    with warnings.catch_warnings(record=True) as building:
+        warnings.simplefilter("always")
+        chain, notes = build_chain(chosen, allow_random_weights=allow_random_weights)
+    notes["messages"] += [f"warning: {text}" for text in _unique(building)]
     console.print(f"chain: {chain!r}", highlight=False)
     _report_video(clip)
     for note in notes["messages"]:
@@ -163,7 +166,7 @@ def label(
             "weights": weights_records(chain),
             "meaningful": not notes["meaningless"],
             "substituted": notes["substituted"],
-            "warnings": _unique(caught),
+            "warnings": _unique(building) + _unique(caught),
             "seconds": round(seconds, 3),
         }
         if "cache" in provenance:
@@ -251,10 +254,11 @@ def build_chain(config: LabellingConfig, *, allow_random_weights: bool, registry
             wanted = choice.params.get("weights", "its default weights")
             notes["substituted"].append({"role": role, "stage": choice.name, "wanted": wanted, "ran": stand_in})
             notes["messages"].append(f"{role} {choice.name}: {wanted} absent; ran with {stand_in} weights instead")
-            notes["meaningless"].append(f"{role} {choice.name} ran with {stand_in} weights, not {wanted}")
+            if stand_in == "random":
+                notes["meaningless"].append(f"{role} {choice.name} ran with random weights, not {wanted}")
         stages[role] = ChainStage(role, stage, spec.name, spec.plugin, spec.distribution, spec.version)
     if missing:
-        raise MissingWeightsError(
+        raise HipkinError(  # not MissingWeightsError: an OSError would lose this message in reporting_os_errors
             "the chain's weights are not on this machine — "
             + " | ".join(missing)
             + " — get them, or pass --allow-random-weights to run stand-ins (labels marked meaningless), or use "
