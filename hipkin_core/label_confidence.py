@@ -36,13 +36,20 @@ Rules (all parameters in :class:`ConfidenceRule`)
    centred window of ``spread_s`` seconds (0: none), since a smoothing filter spreads one bad frame
    over its neighbours.
 6. **Masking** (the rule of :meth:`LabelConfidence.apply`): a sample whose angle confidence is below
-   ``threshold`` becomes NaN and its mask is False. Weighting samples instead is future work: the
+   ``threshold`` becomes NaN and its mask is False. With the defaults that drops what is likely
+   wrong — missing joints, track gaps, suspected leg swaps, very low scores — and keeps the far side
+   of a single view at a lower confidence (its error is larger but it is still a label; ``hipkin
+   adapt`` picks only cycles whose four angles are all labelled). ``threshold=0.5`` drops the far side
+   of a side view as well. Weighting samples instead is future work: the
    ``transfer`` adapter's loss takes a label mask, not sample weights; the confidence columns are kept
    in the session (:mod:`hipkin_core.label_sessions`) so a weighted loss can use them later.
 
-The defaults were checked on the simulator's side-view keypoints (``tests/test_label_confidence.py``):
-samples below the threshold have markedly larger angle errors than those above it, and the far-side
-knee scores lower than the near-side one.
+The defaults were checked on the simulator's side-view keypoints (``tests/test_label_confidence.py``;
+20 s at 1 m/s, 30 fps, ``sagittal-2d`` against the same extractor on the exact keypoints; measured
+over 24 trials, 2 walkers × left/right side view × 6 error seeds): the masked 1.7–3.5 % of samples
+have 2.5–3.6× the angle RMSE of the kept ones (about 27–31° against 8.5–10.5°), the lowest third by
+confidence 1.5–2.3× that of the highest third, and the far-side knee's mean confidence is about a
+third of the near-side one's (0.27 against 0.82).
 """
 
 from __future__ import annotations
@@ -81,16 +88,16 @@ class ConfidenceRule(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    far_side_factor: float = Field(default=0.6, ge=0.0, le=1.0, description="confidence multiplier of far-side joints")
+    far_side_factor: float = Field(default=0.8, ge=0.0, le=1.0, description="confidence multiplier of far-side joints")
     interpolated_factor: float = Field(default=0.5, ge=0.0, le=1.0, description="multiplier of interpolated boxes")
     side_window_s: float = Field(default=1.0, gt=0.0, description="running-median window of the near-side cue, seconds")
     side_margin_score: float = Field(default=0.05, ge=0.0, description="2D: mean score difference that decides a side")
     side_margin_m: float = Field(default=0.03, ge=0.0, description="3D: mean depth difference (m) that decides a side")
     swap_factor: float = Field(
-        default=0.5, ge=0.0, le=1.0, description="multiplier of sided joints where a frame contradicts the near side"
+        default=0.2, ge=0.0, le=1.0, description="multiplier of sided joints where a frame contradicts the near side"
     )
     spread_s: float = Field(default=0.0, ge=0.0, description="angle confidence = its minimum over this centred window")
-    threshold: float = Field(default=0.4, ge=0.0, le=1.0, description="samples below this confidence are masked")
+    threshold: float = Field(default=0.2, ge=0.0, le=1.0, description="samples below this confidence are masked")
 
 
 def angle_dependencies(extractor: Any = None, columns: Sequence[str] | None = None) -> dict[str, tuple[JointNeed, ...]]:

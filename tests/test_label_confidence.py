@@ -63,16 +63,19 @@ def test_low_confidence_samples_have_markedly_larger_angle_errors(trial, view, s
     _, keypoints, extractor, error = _side_view(trial, view, seed)
     confidence = label_confidence(keypoints, extractor=extractor)
     labelled = np.isfinite(error)
-    low = labelled & ~confidence.mask()
-    high = labelled & confidence.mask()
-    assert 0.2 < low.sum() / labelled.sum() < 0.8  # both groups are large
-    assert _rms(error[low]) > 1.3 * _rms(error[high])
-    assert np.median(error[low]) > 1.2 * np.median(error[high])
+    masked, trusted = labelled & ~confidence.mask(), labelled & confidence.mask()
+    assert 0.005 < masked.sum() / labelled.sum() < 0.1
+    assert _rms(error[masked]) > 2.0 * _rms(error[trusted])
+    # the confidence ranks the rest too: the lowest third against the highest third
+    low_cut, high_cut = np.quantile(confidence.values[labelled], [1 / 3, 2 / 3])
+    lowest, highest = labelled & (confidence.values <= low_cut), labelled & (confidence.values >= high_cut)
+    assert _rms(error[lowest]) > 1.3 * _rms(error[highest])
+    assert np.median(error[lowest]) > 1.2 * np.median(error[highest])
     # within the near-side knee, the few frames it distrusts (suspected leg swaps) are far worse
     near_knee = ANGLE_NAMES.index(f"{view.split('-')[0]}_knee_flexion")
-    flagged = low[:, near_knee]
+    flagged = masked[:, near_knee]
     assert 0 < flagged.sum() < 0.2 * labelled[:, near_knee].sum()
-    assert _rms(error[flagged, near_knee]) > 2.0 * _rms(error[high[:, near_knee], near_knee])
+    assert _rms(error[flagged, near_knee]) > 2.0 * _rms(error[trusted[:, near_knee], near_knee])
 
 
 @pytest.mark.parametrize("view", ["right-side", "left-side"])
@@ -227,4 +230,4 @@ def test_mismatched_frames_and_no_keypoints_are_refused():
 def test_summary_is_json_ready():
     summary = label_confidence(_keypoints()).summary()
     assert json.loads(json.dumps(summary)) == summary
-    assert set(summary["columns"]) == set(ANGLE_NAMES) and summary["rule"]["threshold"] == 0.4
+    assert set(summary["columns"]) == set(ANGLE_NAMES) and summary["rule"]["threshold"] == 0.2
