@@ -245,6 +245,8 @@ def build_chain(config: LabellingConfig, *, allow_random_weights: bool, registry
         spec = _spec(registry, _ROLE_KINDS[role], role, choice.name)
         try:
             stage = spec.create(**choice.params)
+        except TypeError as error:  # a parameter the stage does not take
+            raise ValidationError(f"--{role} {choice.name} (parameters {choice.params}): {error}") from None
         except MissingWeightsError as error:
             stand_in = _STAND_INS.get(role)
             if not allow_random_weights or stand_in is None:
@@ -290,7 +292,9 @@ def weights_records(chain: Any) -> list[dict[str, Any]]:
         if entry is None:
             continue
         params = entry.stage.get_params()
-        path = getattr(entry.stage, "weights_file", None)
+        path = getattr(entry.stage, "weights_file", None) or getattr(
+            getattr(entry.stage, "checkpoint", None), "path", None
+        )
         if "weights" not in params and path is None:
             continue
         record: dict[str, Any] = {"role": role, "stage": entry.name, "weights": str(params.get("weights"))}

@@ -1,0 +1,215 @@
+"""``hipkin label VIDEO``: options, presets, refusals and outputs on a rendered walking video with toy
+models (fast), and the offline default chain on the real sample clip (integration).
+
+The toy video is written losslessly (FFV1 in AVI) so the colour-dot models read it as rendered."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hipkin_core import cli, plugins
+from hipkin_core.plugins import Registry
+from hipkin_core.weights import WEIGHTS_DIR_ENV
+from tests.fake_vision import walking_video
+
+cv2 = pytest.importorskip("cv2", reason="hipkin label reads video files with OpenCV (pip install 'hipkin[video]')")
+
+FAKES = """
+from hipkin_core import hookimpl
+
+@hookimpl
+def register_stages(register):
+    register("detector", "toy-blobs", "tests.fake_vision:BlobDetector", summary="toy detector")
+    register("pose2d", "toy-dots", "tests.fake_vision:ColourDotPose", summary="toy 2D pose", produces="coco17")
+    register("lifter", "toy-depth", "tests.fake_vision:DepthLifter", summary="toy lifter", produces="h36m17")
+"""
+TOYS = ["--detector", "toy-blobs", "--pose2d", "toy-dots"]
+FRAMES = 45
+
+
+def write_video(path: Path, frames) -> Path:
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"FFV1"), 30.0, (frames.shape[2], frames.shape[1]))
+    for image in frames:
+        writer.write(cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    writer.release()
+    return path
+
+
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory):
+    video, truth, _ = walking_video(FRAMES)
+    frames = np.stack([frame.image for frame in video])
+    return write_video(tmp_path_factory.mktemp("video") / "walk.avi", frames), truth
+
+
+@pytest.fixture(autouse=True)
+def toy_registry(fake_distribution, monkeypatch, tmp_path):
+    fake_distribution({"tmp_label_toys": FAKES}, {"tmp-label-toys": "tmp_label_toys"})
+    monkeypatch.setattr(plugins, "_registry", Registry.from_entry_points())
+    monkeypatch.setenv(WEIGHTS_DIR_ENV, str(tmp_path / "no-weights"))  # the paper's weights are absent
+
+
+def run(args, capsys) -> tuple[int, str]:
+    try:
+        cli.main(["label", *map(str, args)])
+        code = 0
+    except SystemExit as exit_:
+        code = int(exit_.code or 0)
+    captured = capsys.readouterr()
+    return code, " ".join((captured.out + captured.err).split())
+
+
+def read_csv(path: Path) -> tuple[list[str], np.ndarray, list[str]]:
+    with open(path, newline="") as handle:
+        rows = list(csv.reader(handle))
+    header, body = rows[0], rows[1:]
+    values = np.array([[float(v) if v else np.nan for v in row[:-1]] for row in body])
+    return header, values, [row[-1] for row in body]
+
+
+def test_stages_by_name_label_the_walk_with_every_output(walk, tmp_path, capsys):
+    video, truth = walk
+    out = tmp_path / "labels"
+    code, text = run([video, "--out", out, *TOYS, "--lifter", "toy-depth", "--angles", "sagittal"], capsys)
+    assert code == 0, text
+    assert "chain: detector:toy-blobs → tracker:iou → pose2d:toy-dots → lifter:toy-depth → angles:sagittal" in text
+    assert sorted(p.name for p in out.iterdir()) == [
+        ".cache", "angles.png", "labels.csv", "labels.mot", "overlay.mp4", "provenance.json"
+    ]  # fmt: skip
+    header, values, subject = read_csv(out / "labels.csv")
+    angles = ["left_hip_flexion", "right_hip_flexion", "left_knee_flexion", "right_knee_flexion"]
+    assert header == ["time_s", *angles, *(f"{a}_confidence" for a in angles), "subject"]
+    assert len(values) == FRAMES and set(subject) <= {"detected", "interpolated", "missing"}
+    np.testing.assert_allclose(values[:, 0], np.arange(FRAMES) / 30.0, atol=1e-3)
+    error = np.sqrt(np.nanmean((values[:, 1:5] - truth) ** 2, axis=0))
+    assert error.max() < 3.0, f"angle RMSE per column {error}"
+    assert ((values[:, 5:] >= 0) & (values[:, 5:] <= 1)).all()
+    mot = (out / "labels.mot").read_text()
+    assert "endheader" in mot and "knee_angle_r" in mot
+    provenance = json.loads((out / "provenance.json").read_text())
+    stages = {s["role"]: s["name"] for s in provenance["stages"]}
+    assert stages == {"detector": "toy-blobs", "tracker": "iou", "pose2d": "toy-dots", "lifter": "toy-depth",
+                      "angles": "sagittal", "filter": "savgol"}  # fmt: skip
+    assert provenance["meaningful"] is True and provenance["substituted"] == []
+    assert provenance["preset"] == "default" and provenance["tracking"]
+    assert cv2.VideoCapture(str(out / "overlay.mp4")).get(cv2.CAP_PROP_FRAME_COUNT) == FRAMES
+    assert not list(tmp_path.glob(".labels*")), "a temporary sibling or the working cache was left behind"
+
+
+def test_an_existing_out_is_refused_and_force_reuses_the_cache(walk, tmp_path, capsys):
+    video, _ = walk
+    out = tmp_path / "labels"
+    args = [video, "--out", out, *TOYS, "--no-overlay"]
+    assert run(args, capsys)[0] == 0
+    before = (out / "labels.csv").read_text()
+    code, text = run(args, capsys)
+    assert code == 1 and "already holds files; pass --force" in text
+    code, text = run([*args, "--force"], capsys)
+    assert code == 0, text
+    assert not (out / "overlay.mp4").exists()
+    provenance = json.loads((out / "provenance.json").read_text())
+    found = sum(1 for row in csv.reader(open(out / "labels.csv")) if row[-1] == "detected")
+    assert provenance["cache"]["segments"] == {
+        "detections": {"cached": FRAMES, "computed": 0},
+        "pose2d": {"cached": found, "computed": 0},
+    }
+    assert (out / "labels.csv").read_text() == before
+    code, text = run([*args, "--force", "--set", "detector.padding=5.0"], capsys)
+    segments = json.loads((out / "provenance.json").read_text())["cache"]["segments"]
+    assert code == 0 and segments["detections"] == {"cached": 0, "computed": FRAMES}
+
+
+def test_a_toml_config_and_set_parameters(walk, tmp_path, capsys):
+    video, _ = walk
+    config = tmp_path / "chain.toml"
+    config.write_text(
+        'detector = "toy-blobs"\npose2d = "toy-dots"\nangles = "sagittal-2d"\nfilter = false\n'
+        '[tracker]\nname = "iou"\nparams = { select = "visible" }\n'
+    )
+    out = tmp_path / "labels"
+    code, text = run(
+        [video, "--out", out, "--config", config, "--set", "tracker.select=moving", "--no-overlay"], capsys
+    )
+    assert code == 0, text
+    provenance = json.loads((out / "provenance.json").read_text())
+    roles = {s["role"]: s for s in provenance["stages"]}
+    assert set(roles) == {"detector", "tracker", "pose2d", "angles"} and provenance["config"] == str(config)
+    assert roles["tracker"]["params"]["select"] == "moving"
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--detector", "no-such"], "--detector no-such: no detector stage named 'no-such'; installed:"),
+        (["--pose2d", "savgol"], "--pose2d savgol: 'savgol' is a filter stage, not a pose2d"),
+        (["--angles", "none"], "--angles none: a chain needs a angles stage"),
+        (["--set", "filter.window_s"], "expected STAGE.KEY=VALUE"),
+        (["--set", "camera.x=1"], "unknown stage 'camera'"),
+        (["--preset", "fast"], "--preset 'fast': unknown; expected one of default, paper"),
+        (["--lifter", "toy-depth", "--pose3d", "toy-depth"], "give either lifter"),
+        (["--set", "detector.no_such_param=1"], "no_such_param"),
+        (["--stride", "0"], "--stride: expected an integer >= 1"),
+    ],
+)
+def test_bad_stage_choices_are_one_line_errors(walk, tmp_path, capsys, extra, message):
+    video, _ = walk
+    code, text = run([video, "--out", tmp_path / "labels", *TOYS, *extra], capsys)
+    assert code == 1 and message in text, text
+    assert "Traceback" not in text and not (tmp_path / "labels").exists()
+
+
+def test_a_missing_or_unreadable_video_is_refused(tmp_path, capsys):
+    code, text = run([tmp_path / "none.mp4", "--out", tmp_path / "labels", *TOYS], capsys)
+    assert code == 1 and "no such video file" in text
+    bad = tmp_path / "notes.mp4"
+    bad.write_text("not a video")
+    code, text = run([bad, "--out", tmp_path / "labels", *TOYS], capsys)
+    assert code == 1 and str(bad) in text and "Traceback" not in text
+
+
+def test_a_video_without_a_person_is_an_error(tmp_path, capsys):
+    video = write_video(tmp_path / "empty.avi", np.zeros((20, 120, 160, 3), dtype=np.uint8))
+    code, text = run([video, "--out", tmp_path / "labels", *TOYS], capsys)
+    assert code == 1 and "no person was detected in any of its 20 frames" in text, text
+    assert not (tmp_path / "labels").exists()
+
+
+def test_the_paper_chain_without_its_weights_is_refused_naming_them(walk, tmp_path, capsys):
+    video, _ = walk
+    code, text = run([video, "--out", tmp_path / "labels", "--preset", "paper"], capsys)
+    assert code == 1, text
+    for needed in ("yolov8n", "vitpose-base-mmpose", "videopose3d-h36m-detectron-coco", "--allow-random-weights"):
+        assert needed in text
+    assert not (tmp_path / "labels").exists()
+
+
+def test_random_weights_run_only_when_allowed_and_are_marked_meaningless(walk, tmp_path, capsys):
+    video, _ = walk
+    out = tmp_path / "labels"
+    args = [video, "--out", out, "--preset", "paper", "--detector", "toy-blobs", "--allow-random-weights"]
+    code, text = run([*args, "--stop", "0.3", "--set", "pose2d.flip_test=false", "--no-overlay"], capsys)
+    assert code == 0, text
+    assert "pose2d vitpose-base: its default weights absent; ran with random weights instead" in text
+    assert "fewer than the lifter's receptive field (243)" in text
+    assert "window=50 is even; using 51 samples" in text
+    provenance = json.loads((out / "provenance.json").read_text())
+    assert provenance["meaningful"] is False and provenance["preset"] == "paper"
+    assert {(s["role"], s["ran"]) for s in provenance["substituted"]} == {
+        ("pose2d", "random"), ("lifter", "videopose3d-sim")
+    }  # fmt: skip
+    weights = {w["role"]: w for w in provenance["weights"]}
+    assert weights["pose2d"]["random"] is True and len(weights["lifter"]["sha256"]) == 64
+    assert "these labels are meaningless" in text
+
+
+# ---------------------------------------------------------------------------------------------------- real
+SAMPLE = Path(
+    os.environ.get("HIPKIN_SAMPLE_VIDEO")
+    or Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "sports2d_demo.mp4"
+)
