@@ -3,7 +3,11 @@
   (i)   torch eager, windowed: forward over the last receptive-field samples, keep the last output;
   (ii)  ONNX windowed: the same window through ``tcn_windowed.onnx`` (onnxruntime);
   (iii) ONNX streaming: ``TcnOnnxEstimator.step`` (``tcn_step_ring.onnx``), one call per new sample;
-  plus (iv) the portable packed-state step graph (``tcn_step.onnx``), for reference.
+  plus (iv) the portable packed-state step graph (``tcn_step.onnx``), for reference;
+  and C. the cost of the estimator base class's input guard (plausible values, time stamps, warm-up:
+  :class:`hipkin_core.stream_guard.StreamGuard`) on (iii): ``step(values, time=t)`` as the real-time
+  loop calls it, against the same ring step without the guard (the estimator's own ``step``), and
+  ``stream_status()`` (the loop reads it per tick), interleaved sample by sample.
 
 Default network (32 channels, k = 7, 5 levels, receptive field 373) with random weights — latency does
 not depend on training; pass ``--model FILE`` to time a trained TCN model file instead. The methods are
@@ -134,6 +138,23 @@ def main() -> None:
                         value = method(i)
                         interleaved[name].append(clock() - start)
                         outputs[name].append(value)
+                # C. the input guard on the ring step, interleaved: guarded (with time=) vs the estimator's own
+                #    step (the base class's wrapper keeps it as __wrapped__), and stream_status().
+                raw_step = type(streaming).step.__wrapped__
+                times = recording.times[: len(rows)]
+                guard_methods = {
+                    "guarded": lambda i: streaming.step(rows[i], time=times[i]),
+                    "raw": lambda i: raw_step(streaming, rows[i]),
+                    "status": lambda i: streaming.stream_status(),
+                }
+                guard_times: dict[str, list[int]] = {name: [] for name in guard_methods}
+                for _ in range(2):  # the same samples twice: both kinds of step see the same states
+                    streaming.reset()
+                    for i in range(len(rows)):
+                        for name, method in guard_methods.items():
+                            start = clock()
+                            method(i)
+                            guard_times[name].append(clock() - start)
         finally:
             gc.enable()
 
@@ -178,6 +199,15 @@ def main() -> None:
     print(
         f"real-time budget at {estimator.rate_hz:g} Hz: {1e6 / estimator.rate_hz:.0f} us per sample; streaming p99 "
         f"uses {100 * p99['streaming'] * estimator.rate_hz / 1e6:.2f} % of it"
+    )
+    g50 = {name: float(np.percentile(values, 50)) / 1e3 for name, values in guard_times.items()}
+    g99 = {name: float(np.percentile(values, 99)) / 1e3 for name, values in guard_times.items()}
+    print(
+        f"\nC. the input guard on (iii), interleaved, {len(guard_times['raw'])} calls each, microseconds: "
+        f"step(values, time=t) p50 {g50['guarded']:.1f} / p99 {g99['guarded']:.1f}; without the guard "
+        f"p50 {g50['raw']:.1f} / p99 {g99['raw']:.1f}; the guard adds {g50['guarded'] - g50['raw']:.1f} us p50 "
+        f"({100 * (g50['guarded'] / g50['raw'] - 1):.0f} %); stream_status() p50 {g50['status']:.1f} / "
+        f"p99 {g99['status']:.1f}"
     )
     print(f"cold-cache speedup (B) streaming vs windowed: {cold50['windowed'] / cold50['streaming']:.1f}")
     print(f"speedup streaming vs windowed: {p50['windowed'] / p50['streaming']:.1f}")

@@ -110,6 +110,14 @@ def run(
     ] = 5.0,
     sync_every: Annotated[float, typer.Option(min=0.01, help="fsync interval of the log and CSV, seconds.")] = 0.5,
     queue_size: Annotated[int, typer.Option(min=1, help="Rows the writer thread's queue holds.")] = 1024,
+    max_hold: Annotated[
+        int,
+        typer.Option(
+            min=0,
+            help="Missing periods (no sample at all) filled with the held values; more are a gap: the "
+            "estimator's history restarts and its next estimates are warm-up.",
+        ),
+    ] = 5,
     summary_json: Annotated[Optional[Path], typer.Option(help="Write the run's summary (stats) as JSON here.")] = None,
 ) -> None:
     """Run the suit: read a sample per tick, estimate the angles, send and log them (Ctrl-C stops)."""
@@ -144,6 +152,7 @@ def run(
                 extra=json.loads(json.dumps(extra, default=str)),
                 queue_size=queue_size,
                 sync_every_s=sync_every,
+                max_hold=max_hold,
                 stats_every_s=stats_every or None,
             )
             _say(

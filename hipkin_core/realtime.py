@@ -14,17 +14,34 @@ an external trigger), :class:`RealtimeLoop`:
    sensors, the ``invalid`` counter goes up and every later estimate says how many invalid samples its
    receptive field still holds (``invalid_in_field``). Nothing is hidden: the log row, the datagram and
    the CSV carry the marks. The estimator always gets finite input, so its history stays defined;
-3. calls the estimator's streaming ``step`` (reset once before the first tick);
-4. emits the :class:`~hipkin_core.realtime_outputs.Estimate`: non-blocking outputs (UDP) directly,
+3. applies the **gap policy** for samples that never came (``max_hold`` periods, default 5): when
+   the previous sample lies ``k >= 1`` whole periods before this one — periods the clock skipped for a
+   source read *now* (``read_sample``: a skipped tick is a sample never read), or a jump in a
+   free-running source's own time stamps — then for ``k <= max_hold`` the estimator is first fed
+   ``k`` copies of the held values, time-stamped at the missing periods, so its history keeps the
+   temporal structure it was trained on (they count as invalid samples in every later estimate's
+   ``invalid_in_field``, and in ``held``); for ``k > max_hold`` it gets ``gap()`` instead: the
+   history restarts and the next ``receptive_field - 1`` estimates say ``warmup`` (counted in
+   ``gaps``). No estimate is emitted for a missing period (its time is past);
+4. calls the estimator's streaming ``step(values, time=t)`` (reset once before the first tick, after
+   ``expect_placements(source.placements)`` when the source declares placements, so values beyond
+   the live full-scale ranges are refused). ``t`` is the tick's time for a ``read_sample`` source and
+   the source's own time stamp otherwise, so the estimator's guard sees the real time line. A sample
+   the estimator refuses (an impossible value: :class:`~hipkin_core.errors.ValidationError`, its
+   history untouched) is treated like a failed read: the held values go in instead, ``valid`` is
+   false, ``invalid`` names the refused channels' sensors and ``refused`` is counted. Each
+   estimate's ``warmup`` is the estimator's ``stream_status().warmup`` (its own count of samples since
+   the start or the last gap; estimators without the guard: the loop's count);
+5. emits the :class:`~hipkin_core.realtime_outputs.Estimate`: non-blocking outputs (UDP) directly,
    the others (the durable log, the CSV, standard output) through the bounded queue of the writer
    thread (:class:`~hipkin_core.realtime_log.ThreadedOutputs`) — the loop never waits for a disk.
 
 It keeps :class:`~hipkin_core.realtime_stats.LoopStats`: iteration p50/p99/max, deadline misses (late
-iterations + skipped periods), invalid samples and the split read / inference / output, printed as a
-line every ``stats_every_s``. SIGINT and SIGTERM (while :meth:`RealtimeLoop.run` runs in the main
-thread) stop it after the current tick: the writer drains its queue, files are closed (fsync, the
-sidecar completed) and the :class:`RunSummary` tells the exit status (130 / 143, 0 for ``duration``
-or the end of the source).
+iterations + skipped periods), invalid samples, held periods, gaps, refused samples and the split
+read / inference / output, printed as a line every ``stats_every_s``. SIGINT and SIGTERM (while
+:meth:`RealtimeLoop.run` runs in the main thread) stop it after the current tick: the writer drains
+its queue, files are closed (fsync, the sidecar completed) and the :class:`RunSummary` tells the exit
+status (130 / 143, 0 for ``duration`` or the end of the source).
 """
 
 from __future__ import annotations
@@ -45,11 +62,13 @@ import numpy as np
 from hipkin_core.containers import ImuSample
 from hipkin_core.conventions import SENSOR_KINDS
 from hipkin_core.errors import HipkinError, ModelMismatchError, ValidationError
+from hipkin_core.plausibility import ChannelLimits
 from hipkin_core.realtime_clock import Clock, IntervalClock, Tick
 from hipkin_core.realtime_log import ThreadedOutputs
 from hipkin_core.realtime_outputs import Estimate, Output, RunInfo
 from hipkin_core.realtime_stats import LoopStats
 from hipkin_core.stages import Estimator, SensorSource
+from hipkin_core.timebase import GAP_FACTOR
 
 EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
 
@@ -64,7 +83,8 @@ def sensor_of(channel: str) -> str:
 
 class InputGuard:
     """The invalid-sample policy (see the module docstring): hold each non-finite channel at its last
-    valid value (0.0 before any) and count the invalid samples within the last ``receptive_field``."""
+    valid value (0.0 before any) and count the invalid samples — failed reads, refused samples and held
+    periods — within the last ``receptive_field``."""
 
     def __init__(self, channels: Sequence[str], receptive_field: int = 1):
         self.channels = tuple(channels)
@@ -74,6 +94,8 @@ class InputGuard:
         self._pos = 0
         self.in_field = 0
         self.invalid = 0
+        self.held = 0
+        self.refused = 0
 
     def apply(self, values: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
         """(the values to use, the sensors that failed — empty when the sample is valid)."""
@@ -99,6 +121,36 @@ class InputGuard:
             failed = tuple(dict.fromkeys(self._sensors[~good].tolist()))
         self._pos = (pos + 1) % len(ring)
         return self._last.copy(), failed
+
+    def hold(self) -> np.ndarray:
+        """The held values for a period with no sample at all (counted invalid within the field)."""
+        self._mark_invalid()
+        self.held += 1
+        return self._last.copy()
+
+    def refuse(self, before: np.ndarray, channels: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
+        """The sample just applied was refused by the estimator: restore the held values ``before`` it
+        (the estimator's input then) and mark it invalid, naming the refused ``channels``' sensors."""
+        self._last[:] = before
+        pos = (self._pos - 1) % len(self._ring)
+        if not self._ring[pos]:
+            self._ring[pos] = True
+            self.in_field += 1
+            self.invalid += 1
+        self.refused += 1
+        return self._last.copy(), tuple(dict.fromkeys(self._sensors[channels].tolist()))
+
+    def _mark_invalid(self) -> None:
+        ring, pos = self._ring, self._pos
+        if not ring[pos]:
+            ring[pos] = True
+            self.in_field += 1
+        self._pos = (pos + 1) % len(ring)
+
+    @property
+    def last(self) -> np.ndarray:
+        """The held values (a view: copy it to keep it)."""
+        return self._last
 
 
 def source_health(source: SensorSource) -> dict[str, dict[str, Any]]:
@@ -154,7 +206,8 @@ class RunSummary:
             f"iteration p50 {it['p50_ms']:.3f} ms, p99 {it['p99_ms']:.3f} ms, max {it['max_ms']:.3f} ms; "
             f"mean split {split}",
             f"deadline misses {stats.deadline_misses} (late {stats.late}, skipped {stats.skipped}); "
-            f"invalid samples {stats.invalid}; max wake-up delay {stats.max_wake_late_ns / 1e6:.3f} ms",
+            f"invalid samples {stats.invalid} (refused {stats.refused}); periods held {stats.held}, gaps "
+            f"{stats.gaps}; max wake-up delay {stats.max_wake_late_ns / 1e6:.3f} ms",
         ]
         if self.writer:
             w = self.writer
@@ -178,8 +231,10 @@ class RealtimeLoop:
     """Runs ``source`` → ``estimator`` → ``outputs`` on ``clock`` (default: an :class:`IntervalClock` at
     the estimator's rate). Stops after ``duration_s`` of ticks or ``max_ticks`` iterations, at the end
     of a free-running source, on :meth:`stop` or on SIGINT/SIGTERM. ``read_budget``: the share of the
-    period a ``read_sample`` source may take (its deadline). ``on_stats`` gets the status line every
-    ``stats_every_s`` (None: no lines) and messages such as a full log queue."""
+    period a ``read_sample`` source may take (its deadline). ``max_hold``: the longest run of missing
+    periods filled with held values; a longer one is a ``gap()`` (see the module docstring).
+    ``on_stats`` gets the status line every ``stats_every_s`` (None: no lines) and messages such as a
+    full log queue."""
 
     def __init__(
         self,
@@ -195,6 +250,7 @@ class RealtimeLoop:
         queue_size: int = 1024,
         sync_every_s: float = 0.5,
         read_budget: float = 0.5,
+        max_hold: int = 5,
         stats_every_s: float | None = 5.0,
         on_stats: Callable[[str], None] | None = _stderr_line,
         handle_signals: bool = True,
@@ -222,6 +278,9 @@ class RealtimeLoop:
         self.session_id = session_id or time.strftime("run-%Y%m%dT%H%M%S")
         self.extra = dict(extra or {})
         self.read_budget = float(read_budget)
+        if isinstance(max_hold, bool) or not isinstance(max_hold, int) or max_hold < 0:
+            raise ValidationError(f"RealtimeLoop.max_hold: expected a whole number of periods >= 0, found {max_hold!r}")
+        self.max_hold = max_hold
         self.stats_every_ns = None if stats_every_s is None else round(stats_every_s * 1e9)
         self.on_stats = on_stats or (lambda _: None)
         self.handle_signals = handle_signals
@@ -324,13 +383,28 @@ class RealtimeLoop:
         guard = InputGuard(info.channels, info.receptive_field)
         warmup = max(info.receptive_field - 1, 0)
         columns = self._columns
+        estimator = self.estimator
+        guarded = bool(getattr(estimator, "guard_input", False))
+        limits = ChannelLimits.of(estimator.input_channels, estimator.input_units, info.placements or None)
+        reads_now = callable(getattr(self.source, "read_sample", None))
+        period_s, max_step_s = 1.0 / info.rate_hz, GAP_FACTOR / info.rate_hz
+        last_in: float | None = None  # the time stamp given to the estimator with the previous sample
+        since_reset = 0  # samples stepped since the reset or the last gap (estimators without the guard)
+
+        def step(values: np.ndarray, at: float) -> np.ndarray:
+            if guarded:  # the Estimator base class's input guard adds time= to every subclass's step
+                return estimator.step(values, time=at)  # type: ignore[call-arg]
+            return estimator.step(values)
+
         stats, clock, writer, direct = self.stats, self.clock, self.writer, self.direct
         perf = time.perf_counter_ns
         opener = getattr(self.source, "open", None)
         if callable(opener):  # start the hardware now, not in the first tick's read
             opener()
         read = self._reader()
-        self.estimator.reset()
+        estimator.reset()
+        if guarded and info.placements:
+            estimator.expect_placements(info.placements)
         for output in direct:
             output.open(info)
         writer.open(info)
@@ -365,8 +439,35 @@ class RealtimeLoop:
                         self.stop("source ended")
                         break
                     t1 = perf()
+                    at = tick.time_ns / 1e9 if reads_now else float(sample.time)
+                    if last_in is not None:
+                        if reads_now:
+                            missing = tick.skipped
+                        else:
+                            missing = max(round((at - last_in) / period_s) - 1, 1) if at - last_in > max_step_s else 0
+                        if missing > self.max_hold:
+                            estimator.gap()
+                            stats.gaps += 1
+                            since_reset = 0
+                        elif missing:
+                            for behind in range(missing, 0, -1):
+                                step(guard.hold()[columns], at - behind * period_s)
+                            since_reset += missing
+                    last_in = at
+                    before = guard.last.copy()
                     values, failed = guard.apply(sample.values)
-                    angles = np.asarray(self.estimator.step(values[columns]), dtype=np.float64)
+                    try:
+                        angles = step(values[columns], at)
+                    except ValidationError:
+                        used = values[columns]
+                        refused = np.flatnonzero((used < limits.low) | (used > limits.high))
+                        if not refused.size:  # not an impossible value: not for this policy
+                            raise
+                        values, failed = guard.refuse(before, columns[refused])
+                        angles = step(values[columns], at)
+                    angles = np.asarray(angles, dtype=np.float64)
+                    since_reset += 1
+                    warm = estimator.stream_status().warmup if guarded else since_reset <= warmup
                     t2 = perf()
                     estimate = Estimate(
                         rows,
@@ -376,7 +477,7 @@ class RealtimeLoop:
                         values,
                         not failed,
                         failed,
-                        rows < warmup,
+                        warm,
                         guard.in_field,
                         angles,
                         (t1 - t0) / 1e6,
@@ -390,7 +491,7 @@ class RealtimeLoop:
                         )
                     t3 = perf()
                     rows += 1
-                    stats.invalid = guard.invalid
+                    stats.invalid, stats.held, stats.refused = guard.invalid, guard.held, guard.refused
                     stats.add(t1 - t0, t2 - t1, t3 - t2, t3 - t0)
                     if clock.now_ns() > tick.deadline_ns:
                         stats.late += 1

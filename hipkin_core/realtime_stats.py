@@ -82,6 +82,12 @@ class LoopStats:
     skipped: int = 0
     #: Samples with at least one non-finite channel (a failed sensor read), held for the estimator.
     invalid: int = 0
+    #: Of those, samples the estimator refused (an impossible value), held instead.
+    refused: int = 0
+    #: Periods with no sample at all that the estimator got held values for (short gaps).
+    held: int = 0
+    #: Runs of more than ``max_hold`` missing periods: the estimator's history was reset (``gap()``).
+    gaps: int = 0
     #: Rows the logger's queue had no room for (never written; see the logger).
     log_dropped: int = 0
     #: UDP datagrams the operating system refused to send.
@@ -113,7 +119,7 @@ class LoopStats:
         text = (
             f"t={elapsed_s:7.1f}s n={self.iterations} | iteration p50 {it['p50_ms']:.3f} p99 {it['p99_ms']:.3f} "
             f"max {it['max_ms']:.3f} ms | deadline misses {self.deadline_misses} (late {self.late}, skipped "
-            f"{self.skipped}) | invalid samples {self.invalid} | mean ms: {split}"
+            f"{self.skipped}) | invalid samples {self.invalid} | held {self.held} gaps {self.gaps} | mean ms: {split}"
         )
         if self.log_dropped:
             text += f" | LOG QUEUE OVERFLOW: {self.log_dropped} rows not logged"
@@ -128,6 +134,9 @@ class LoopStats:
             "late": self.late,
             "skipped": self.skipped,
             "invalid_samples": self.invalid,
+            "refused_samples": self.refused,
+            "held_periods": self.held,
+            "gaps": self.gaps,
             "log_dropped": self.log_dropped,
             "udp_errors": self.udp_errors,
             "max_wake_late_ms": self.max_wake_late_ns / 1e6,
