@@ -11,11 +11,13 @@ UDP datagram schema ``hipkin-estimate/1`` — one UTF-8 JSON object per estimate
   ``tick`` — the period it belongs to (a gap larger than ``seq``'s means periods were skipped);
 * ``time`` — seconds since the run's first tick on the monotonic clock (the tick's scheduled time,
   or the trigger edge's time stamp); ``sample_time`` — the sensor source's own time stamp;
-* ``valid`` — every channel of this sample was read fresh; when false, ``invalid`` names the sensors
-  whose channels failed and the estimator was given their last valid values instead (see
+* ``valid`` — every channel of this sample was read fresh (and accepted by the estimator); when false,
+  ``invalid`` names the sensors whose channels failed (or were refused) and the estimator was given
+  their last valid values instead (see
   :mod:`hipkin_core.realtime`);
-* ``warmup`` — the estimate is still within the estimator's receptive field from the start (the
-  history before the run is zeros): do not trust it for control;
+* ``warmup`` — the estimate is still within the estimator's receptive field from the start or from
+  a gap (the estimator's ``stream_status().warmup``; the history there is zeros): do not trust it for
+  control — act on estimates with ``valid`` true and ``warmup`` false;
 * ``invalid_in_field`` — how many invalid samples lie within the receptive field of this estimate (0:
   the estimate rests on fresh data only);
 * ``angles`` — degrees, signed (flexion positive), by output name; ``null`` if not a number.
