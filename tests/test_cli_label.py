@@ -1,5 +1,5 @@
 """``hipkin label VIDEO``: options, presets, refusals and outputs on a rendered walking video with toy
-models (fast), and the offline default chain on the real sample clip (integration).
+models (fast). The real sample clip: tests/test_cli_label_real.py.
 
 The toy video is written losslessly (FFV1 in AVI) so the colour-dot models read it as rendered."""
 
@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -206,10 +205,3 @@ def test_random_weights_run_only_when_allowed_and_are_marked_meaningless(walk, t
     weights = {w["role"]: w for w in provenance["weights"]}
     assert weights["pose2d"]["random"] is True and len(weights["lifter"]["sha256"]) == 64
     assert "these labels are meaningless" in text
-
-
-# ---------------------------------------------------------------------------------------------------- real
-SAMPLE = Path(
-    os.environ.get("HIPKIN_SAMPLE_VIDEO")
-    or Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "sports2d_demo.mp4"
-)
