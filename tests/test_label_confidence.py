@@ -231,3 +231,23 @@ def test_summary_is_json_ready():
     summary = label_confidence(_keypoints()).summary()
     assert json.loads(json.dumps(summary)) == summary
     assert set(summary["columns"]) == set(ANGLE_NAMES) and summary["rule"]["threshold"] == 0.2
+
+
+def test_a_labelling_run_uses_its_lifted_depth_and_a_3d_only_chain_its_3d_scores(trial):
+    from hipkin_core.label_confidence import video_label_confidence
+    from hipkin_core.labelling import VideoLabels
+
+    camera, keypoints, extractor, _ = _side_view(trial, "left-side", 0)
+    lifted = simulate_keypoints3d(trial.motion, camera, error_model_for_view("left-side"), fps=30.0, rng=0)
+    angles = extractor.extract(keypoints)
+    boxes = np.tile([0.0, 0.0, 10.0, 10.0], (len(keypoints), 1))
+    track = BoxTrack(boxes, np.ones(len(boxes)), keypoints.times, keypoints.image_size)
+    run = VideoLabels(angles, angles, track, keypoints, lifted)
+    confidence = video_label_confidence(run)
+    assert confidence.side_cue == "3d-depth" and (confidence.near_side == LEFT).mean() > 0.95
+    assert confidence.columns == angles.columns
+    only_3d = video_label_confidence(VideoLabels(angles, angles, track, None, lifted))
+    assert only_3d.side_cue == "3d-depth" and "pelvis" in only_3d.joints  # h36m17 has its own pelvis
+    assert only_3d.column("right_knee_flexion").mean() < 0.5 * only_3d.column("left_knee_flexion").mean()
+    with pytest.raises(ValidationError, match="expected VideoLabels, found JointAngles"):
+        video_label_confidence(angles)
