@@ -213,14 +213,24 @@ def plot(
     out: Annotated[Optional[Path], typer.Option(help="PNG to write (default: beside the session).")] = None,
     start: Annotated[Optional[float], typer.Option(help="First second to show.")] = None,
     duration: Annotated[Optional[float], typer.Option(help="Seconds to show (default: all).")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Replace an existing --out file.")] = False,
 ) -> None:
     """Plot a session: accelerometers and gyroscopes of each sensor, angle labels and belt speed."""
+    from hipkin_core.outputs import check_output_file, output_file
     from hipkin_core.plots import plot_session
     from hipkin_core.sessions import read_session
 
-    loaded = read_session(session)
     target = out or session.with_suffix(".png")
-    console.print(f"wrote {plot_session(loaded, target, start_s=start, duration_s=duration)}")
+    check_output_file(target, force=force)  # before reading: an existing picture is refused up front
+    loaded = read_session(session)
+    with output_file(target, force=force, what="plot") as tmp:
+        drawn = tmp.with_name(tmp.name + target.suffix)  # the image format follows the file's suffix
+        try:
+            plot_session(loaded, drawn, start_s=start, duration_s=duration)
+            drawn.replace(tmp)
+        finally:
+            drawn.unlink(missing_ok=True)
+    console.print(f"wrote {target}")
 
 
 def _command_names() -> set[str]:
@@ -267,6 +277,13 @@ def main(argv: list[str] | None = None) -> None:
         app(args=argv, prog_name="hipkin")
     except HipkinError as error:
         errors.print(f"[bold red]error:[/] {error}", highlight=False)
+        sys.exit(1)
+    except OSError as error:  # any command: the file and the reason, one line, no traceback
+        from rich.markup import escape
+
+        from hipkin_core.outputs import os_error_message
+
+        errors.print(f"[bold red]error:[/] {escape(os_error_message(error))}", highlight=False, soft_wrap=True)
         sys.exit(1)
 
 

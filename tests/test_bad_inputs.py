@@ -412,6 +412,20 @@ CASES: dict[str, Case] = {
         ),
         ("at least 2 subjects",),
     ),
+    # ------------------------------------------------------------------ plot --out, OS errors in every command
+    "plot-out-exists": (
+        lambda e: ((e.root / "walk.png").write_text("mine"), ["plot", e.single(), "--out", e.root / "walk.png"])[1],
+        ("walk.png: already exists; pass --force",),
+    ),
+    "plot-default-out-exists": (
+        lambda e: (e.single().with_suffix(".png").write_text("mine"), ["plot", e.single()])[1],
+        (".png: already exists; pass --force",),
+    ),
+    "plot-out-is-folder": (lambda e: ["plot", e.single(), "--out", e.ds], ("is a folder; expected a file name",)),
+    "plot-out-name-too-long": (
+        lambda e: ["plot", e.single(), "--out", e.root / ("x" * 300 + ".png")],
+        ("x" * 300 + ".png: File name too long",),
+    ),
 }
 
 
@@ -465,3 +479,24 @@ def test_split_gaps_trains_on_the_segments(env, capsys, monkeypatch):
     code, text = run(TRAIN1(env, "--split-gaps"), capsys)
     assert code == 0, text
     assert "trained ridge on 2 sessions" in text
+
+
+def test_an_os_error_in_models_is_one_line(env, capsys, monkeypatch):
+    """``hipkin models import`` with a weights cache that is a file: the OS error is ``error: FILE: reason``."""
+    monkeypatch.setattr(cli.errors, "width", 4000)
+    blocker = env.root / "cache-is-a-file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("HIPKIN_WEIGHTS_DIR", str(blocker))
+    code, text = run(["models", "import", "yolo11n-pose", env.model], capsys)
+    assert code == 1 and _traceback_free(text), text
+    assert text.strip().splitlines() == [f"error: {blocker}: File exists"], text
+    assert blocker.read_text() == "not a folder"
+
+
+def test_plot_force_replaces_the_picture_and_leaves_no_temporary_file(env, capsys):
+    target = env.root / "walk.png"
+    target.write_text("mine")
+    code, text = run(["plot", env.single(), "--out", target, "--force"], capsys)
+    assert code == 0, text
+    assert target.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not [p for p in env.root.iterdir() if p.name.startswith(".") or p.suffix == ".lock"]
