@@ -357,6 +357,11 @@ def _check_subject(labels: Any, video: Path) -> None:
     found = int(labels.track.found.sum())
     if found == 0:
         raise HipkinError(f"{video}: no person was detected in any of its {len(labels.track)} frames; no labels")
+    if not np.isfinite(labels.angles.values).any():
+        raise HipkinError(
+            f"{video}: the subject was found in {found} frames but no angle could be computed in any frame (the "
+            "keypoints the angle extractor needs were missing or below its score threshold); no labels"
+        )
     times = np.asarray(labels.track.times)
     steps = np.diff(times)
     if steps.size and np.median(steps) > 0 and (steps.max() - steps.min()) > 0.25 * np.median(steps):

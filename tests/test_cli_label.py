@@ -205,3 +205,26 @@ def test_random_weights_run_only_when_allowed_and_are_marked_meaningless(walk, t
     weights = {w["role"]: w for w in provenance["weights"]}
     assert weights["pose2d"]["random"] is True and len(weights["lifter"]["sha256"]) == 64
     assert "these labels are meaningless" in text
+
+
+def test_a_rotated_phone_video_and_a_variable_frame_rate_are_reported(tmp_path, capsys):
+    from tests.mp4_edit import set_frame_times, set_rotation
+
+    video, _, _ = walking_video(20)
+    frames = np.stack([frame.image for frame in video])
+    phone = write_video(tmp_path / "phone.mp4", frames)  # FFV1 in MP4: lossless, and taggable
+    set_rotation(phone, 90)
+    code, text = run([phone, "--out", tmp_path / "rotated", *TOYS, "--no-overlay"], capsys)
+    assert "a rotated phone video; frames turned 90 degrees clockwise upright" in text, text
+    assert code == 0, text
+    assert json.loads((tmp_path / "rotated" / "provenance.json").read_text())["video"]["rotation_deg"] == 90
+    assert json.loads((tmp_path / "rotated" / "provenance.json").read_text())["video"]["image_size"] == [240, 320]
+    vfr = write_video(tmp_path / "vfr.mp4", frames)
+    stamps = np.concatenate([np.arange(10) / 30.0, 10 / 30.0 + np.arange(10) / 15.0])
+    set_frame_times(vfr, stamps)
+    code, text = run([vfr, "--out", tmp_path / "vfr", *TOYS, "--no-overlay"], capsys)
+    assert code == 1 and "this filter is defined for uniformly sampled data only" in text, text
+    code, text = run([vfr, "--out", tmp_path / "vfr", *TOYS, "--no-overlay", "--filter", "none"], capsys)
+    assert code == 0 and "variable frame rate (frame steps 33.3–66.7 ms)" in text, text
+    _, values, _ = read_csv(tmp_path / "vfr" / "labels.csv")
+    np.testing.assert_allclose(values[:, 0], stamps, atol=2e-3)
