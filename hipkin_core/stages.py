@@ -42,7 +42,7 @@ from hipkin_core.plausibility import check_recording
 from hipkin_core.stream_guard import StreamGuard, StreamStatus
 from hipkin_core.timebase import check_timebase
 from hipkin_core.version import __version__
-from hipkin_core.video import Video
+from hipkin_core.video import Video, check_image
 
 
 class StageKind(StrEnum):
@@ -255,6 +255,30 @@ class Pose2D(Stage):
     def estimate_batch(self, images: Sequence[np.ndarray], boxes: Sequence[np.ndarray]) -> list[np.ndarray]:
         """Keypoints of several images, each with its own boxes (default: one :meth:`estimate` each)."""
         return [np.asarray(self.estimate(image, box)) for image, box in zip(images, boxes)]
+
+    def checked_inputs(
+        self, images: Sequence[np.ndarray], boxes: Sequence[np.ndarray], method: str
+    ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """The inputs of :meth:`estimate_batch` (or of :meth:`estimate`, as one-item lists) checked, for
+        an implementation to use: as many box arrays as images, each image an RGB uint8 (H, W, 3) frame
+        (:func:`~hipkin_core.video.check_image`), each box array (N, 4) float64 as x1, y1, x2, y2 (one
+        box (4,) is taken as (1, 4); an empty array as (0, 4)). Errors name ``<class>.<method>``."""
+        owner = f"{type(self).__name__}.{method}"
+        images, boxes = list(images), list(boxes)
+        if len(images) != len(boxes):
+            raise ValidationError(f"{owner}: {len(images)} images but {len(boxes)} box arrays")
+        checked = [check_image(image, owner) for image in images]
+        requested = []
+        for box in boxes:
+            array = np.asarray(box, dtype=np.float64)
+            if array.size == 0:
+                array = np.zeros((0, 4))
+            elif array.shape == (4,):
+                array = array[None]
+            if array.ndim != 2 or array.shape[1] != 4:
+                raise ValidationError(f"{owner}: expected boxes of shape (N, 4) as x1, y1, x2, y2, found {array.shape}")
+            requested.append(array)
+        return checked, requested
 
     def estimate_video(self, video: Video, track: BoxTrack, *, batch_size: int = 16) -> Keypoints2D:
         """Keypoints of the tracked person in every frame, ``batch_size`` crops per model call.
@@ -624,7 +648,9 @@ class Estimator(Stage):
 
     @abstractmethod
     def step(self, values: np.ndarray) -> np.ndarray:
-        """Consume one sample (C,) of ``input_channels``; return the newest estimate (len(output_names),)."""
+        """Consume one sample (C,) of ``input_channels``; return the newest estimate (len(output_names),).
+        Unless the class opts out (``guard_input = False``), the base class wraps it: callers may pass
+        ``time=`` (s) too, see the class docstring."""
 
     @abstractmethod
     def save(self, path: str | Path) -> None: ...

@@ -30,7 +30,6 @@ import numpy as np
 from hipkin_core.errors import ValidationError
 from hipkin_core.layouts import COCO17
 from hipkin_core.stages import Pose2D
-from hipkin_core.video import check_image
 from hipkin_plugins.detectors._yolo_common import PAD_VALUE, STRIDE, box_iou
 
 MODES = ("crop", "full")
@@ -177,25 +176,10 @@ class YoloPoseBase(Pose2D):
         return self._estimate(list(images), list(boxes), "estimate_batch")
 
     def _estimate(self, images: list[np.ndarray], boxes: list[np.ndarray], method: str) -> list[np.ndarray]:
-        owner = f"{type(self).__name__}.{method}"
-        if len(images) != len(boxes):
-            raise ValidationError(f"{owner}: {len(images)} images but {len(boxes)} box arrays")
-        checked = [check_image(image, owner) for image in images]
-        requested = [self._boxes(box, owner) for box in boxes]
+        checked, requested = self.checked_inputs(images, boxes, method)
         if self.mode == "crop":
             return self._by_crops(checked, requested)
         return self._by_frames(checked, requested)
-
-    @staticmethod
-    def _boxes(boxes: np.ndarray, owner: str) -> np.ndarray:
-        array = np.asarray(boxes, dtype=np.float64)
-        if array.size == 0:
-            return np.zeros((0, 4))
-        if array.ndim == 1 and array.shape == (4,):
-            array = array[None]
-        if array.ndim != 2 or array.shape[1] != 4:
-            raise ValidationError(f"{owner}: expected boxes of shape (N, 4) as x1, y1, x2, y2, found {array.shape}")
-        return array
 
     @staticmethod
     def _usable(box: np.ndarray) -> bool:

@@ -29,7 +29,6 @@ import numpy as np
 from hipkin_core.errors import ValidationError
 from hipkin_core.layouts import COCO17
 from hipkin_core.stages import Pose2D
-from hipkin_core.video import check_image
 from hipkin_core.weights import MissingWeightsError, Weights, resolve
 from hipkin_plugins.pose2d import vitpose_decode, vitpose_preprocess
 from hipkin_plugins.pose2d.vitpose_arch import SIZES, VitPoseArchitecture
@@ -72,16 +71,6 @@ def _integer(owner: str, name: str, value: object, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValidationError(f"{owner}.{name}: expected an integer >= {minimum}, found {value!r}")
     return int(value)
-
-
-def _boxes(boxes: np.ndarray, owner: str) -> np.ndarray:
-    array = np.asarray(boxes, dtype=np.float64)
-    if array.size == 0:
-        return np.zeros((0, 4))
-    array = array.reshape(1, 4) if array.shape == (4,) else array
-    if array.ndim != 2 or array.shape[1] != 4:
-        raise ValidationError(f"{owner}: expected boxes of shape (N, 4) as x1, y1, x2, y2, found {array.shape}")
-    return array
 
 
 def _seen(box: np.ndarray, width: int, height: int) -> bool:
@@ -155,11 +144,7 @@ class VitPoseStage(Pose2D):
         return self._estimate(list(images), list(boxes), "estimate_batch")
 
     def _estimate(self, images: list[np.ndarray], boxes: list[np.ndarray], method: str) -> list[np.ndarray]:
-        owner = f"{type(self).__name__}.{method}"
-        if len(images) != len(boxes):
-            raise ValidationError(f"{owner}: {len(images)} images but {len(boxes)} box arrays")
-        checked = [check_image(image, owner) for image in images]
-        requested = [_boxes(b, owner) for b in boxes]
+        checked, requested = self.checked_inputs(images, boxes, method)
         out = []
         for found in requested:
             missing = np.full((len(found), COCO17.num_joints, 3), np.nan)
