@@ -31,10 +31,22 @@ def test_keypoints_to_filtered_angles():
 
 
 def test_mismatched_layouts_name_both_sides():
+    from hipkin_core.layouts import KeypointLayout
+
+    legs = KeypointLayout(
+        name="legs6", joints=("left_hip", "right_hip", "left_knee", "right_knee", "left_ankle", "right_ankle")
+    )
     with pytest.raises(
-        LayoutMismatchError, match=r"keypoints2d\[coco17\].*H36MInputLifter.*needs joints spine, neck.*'coco17'"
+        LayoutMismatchError,
+        match=r"keypoints2d\[legs6\].*H36MInputLifter.*needs joints pelvis, spine, thorax, neck, head.*'legs6'",
     ):
-        Pipeline(H36MInputLifter(), input=port("keypoints2d", "coco17"))
+        Pipeline(H36MInputLifter(), input=port("keypoints2d", legs))
+
+
+def test_coco17_feeds_an_h36m_input_lifter_by_derived_joints():
+    """coco17 derives spine and neck (mmpose's COCO -> H36M rule), so an H36M-input lifter composes."""
+    pipeline = Pipeline(H36MInputLifter(), input=port("keypoints2d", "coco17"))
+    assert pipeline.output.kind == "keypoints3d"
 
 
 def test_mismatched_kinds_are_refused():
