@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
-import tomllib
 import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -32,7 +31,6 @@ from typing import Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PositiveInt, field_validator, model_validator
-from pydantic import ValidationError as PydanticValidationError
 
 from hipkin_core.containers import (
     BoxTrack,
@@ -61,6 +59,7 @@ from hipkin_core.stages import (
     StageKind,
     SubjectTracker,
 )
+from hipkin_core.tomlfile import load_model
 from hipkin_core.video import Video
 
 Progress = Callable[[str, int, int | None], None]
@@ -144,29 +143,7 @@ class LabellingConfig(BaseModel):
     @classmethod
     def from_toml(cls, path: str | Path, *, table: str | None = None) -> LabellingConfig:
         """Read a config file (the whole file, or its ``[table]``), with errors naming file and field."""
-        path = Path(path)
-        try:
-            document = tomllib.loads(path.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ValidationError(f"{path}: no such labelling config file") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
-            raise ValidationError(f"{path}: not valid TOML ({error})") from None
-        if table is not None:
-            if not isinstance(document.get(table), dict):
-                raise ValidationError(f"{path}: expected a [{table}] table, found {sorted(document) or 'none'}")
-            document = document[table]
-        try:
-            return cls.model_validate(document)
-        except PydanticValidationError as error:
-            raise ValidationError(f"{path}: {_pydantic_message(error)}") from None
-
-
-def _pydantic_message(error: PydanticValidationError) -> str:
-    parts = []
-    for item in error.errors():
-        where = ".".join(str(p) for p in item["loc"]) or "config"
-        parts.append(f"{where}: {item['msg']} (found {item.get('input')!r})")
-    return "; ".join(parts)
+        return load_model(cls, path, what="labelling config file", table=table)
 
 
 @dataclass(frozen=True)

@@ -18,9 +18,7 @@ what was expected.
 from __future__ import annotations
 
 import os
-import tomllib
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -29,6 +27,7 @@ from pydantic import ValidationError as PydanticValidationError
 from hipkin_core.containers import SensorPlacement
 from hipkin_core.conventions import SEGMENTS
 from hipkin_core.errors import ValidationError
+from hipkin_core.tomlfile import load_model, parse_model
 
 from . import icm20948_device as dev
 
@@ -293,40 +292,14 @@ def _hex(value: object) -> str:
     return f"0x{value:02X}" if isinstance(value, int) and not isinstance(value, bool) else repr(value)
 
 
-def _where(loc: tuple) -> str:
-    """``('sensor', 1, 'mux', 'address')`` → ``sensor[1].mux.address``."""
-    text = ""
-    for part in loc:
-        text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else str(part))
-    return text or "suit"
-
-
-def _message(error: PydanticValidationError) -> str:
-    return "; ".join(
-        f"{_where(item['loc'])}: {str(item['msg']).removeprefix('Value error, ')}"
-        + ("" if item["type"] in ("value_error", "assertion_error") else f" (found {item.get('input')!r})")
-        for item in error.errors()
-    )
-
-
 def parse_suit(document: Mapping[str, Any], *, origin: str = "suit") -> SuitConfig:
     """A :class:`SuitConfig` from a parsed document; errors start with ``origin`` (a file name)."""
-    try:
-        return SuitConfig.model_validate(dict(document))
-    except PydanticValidationError as error:
-        raise ValidationError(f"{origin}: {_message(error)}") from None
+    return parse_model(SuitConfig, document, origin=origin, root="suit")
 
 
 def load_suit(path: str | os.PathLike) -> SuitConfig:
     """Read and validate a suit TOML file; every error names the file and the field."""
-    path = Path(path)
-    try:
-        document = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ValidationError(f"{path}: no such suit file") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
-        raise ValidationError(f"{path}: not valid TOML ({error})") from None
-    return parse_suit(document, origin=str(path))
+    return load_model(SuitConfig, path, what="suit file", root="suit")
 
 
 def as_suit(suit: SuitConfig | Mapping[str, Any] | str | os.PathLike) -> SuitConfig:
