@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PositiveInt, field_validator, model_validator
+from pydantic import ValidationError as PydanticValidationError
 
 from hipkin_core.containers import (
     BoxTrack,
@@ -144,6 +145,14 @@ class LabellingConfig(BaseModel):
     def from_toml(cls, path: str | Path, *, table: str | None = None) -> LabellingConfig:
         """Read a config file (the whole file, or its ``[table]``), with errors naming file and field."""
         return load_model(cls, path, what="labelling config file", table=table)
+
+
+def _pydantic_message(error: PydanticValidationError) -> str:
+    parts = []
+    for item in error.errors():
+        where = ".".join(str(p) for p in item["loc"]) or "config"
+        parts.append(f"{where}: {item['msg']} (found {item.get('input')!r})")
+    return "; ".join(parts)
 
 
 @dataclass(frozen=True)
