@@ -723,7 +723,8 @@ class Estimator(Stage):
         if abs(recording.rate_hz - self.rate_hz) > 1e-6 * self.rate_hz:
             raise ModelMismatchError(
                 f"{type(self).__name__}: model expects {self.rate_hz} Hz, recording is {recording.rate_hz} Hz"
-                f" (resample the recording to the model's rate first)"
+                f"; resample it to the model's rate: `hipkin import ... --rate {self.rate_hz:g}` or, in Python,"
+                f" `hipkin_core.imu_resample.resample_imu(recording, {self.rate_hz:g})`"
             )
         units = dict(zip(recording.channels, recording.units))
         wrong = [
