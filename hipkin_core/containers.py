@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal, NamedTuple, TypeVar
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from hipkin_core.conventions import ANGLE_NAMES, FRAME_CONVENTION, KNOWN_UNITS, default_unit
 from hipkin_core.errors import ValidationError
@@ -482,8 +482,13 @@ class ImuSample(NamedTuple):
 class SensorPlacement(BaseModel):
     """Where a sensor sits and how its chip axes map onto the nominal segment frame.
 
-    ``axis_map`` is a signed permutation: entry i names which chip axis gives segment axis i,
-    e.g. ``("x", "y", "-z")`` flips z (a sensor facing the other way).
+    Either ``axis_map``, a signed permutation: entry i names which chip axis gives segment axis i,
+    e.g. ``("x", "y", "-z")`` flips z (a sensor facing the other way); or ``rotation``, any proper
+    rotation as a 3×3 matrix (rows: segment axes; ``segment_vector = R @ chip_vector``) or a unit
+    quaternion ``(w, x, y, z)`` of that rotation (stored as its matrix), e.g. a sensor rolled 21° about
+    the thigh or the result of :mod:`hipkin_core.calibration`. With ``rotation`` set, ``axis_map``
+    must stay ``("x", "y", "z")``. ``rotation_source`` says where the rotation came from (e.g.
+    ``"import"``, ``"calibration"``).
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -492,6 +497,8 @@ class SensorPlacement(BaseModel):
     location: str = ""
     device: str = "ICM-20948"
     axis_map: tuple[str, str, str] = ("x", "y", "z")
+    rotation: tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]] | None = None
+    rotation_source: str = ""
     accel_range_g: float | None = Field(default=None, gt=0)
     gyro_range_dps: float | None = Field(default=None, gt=0)
 
@@ -502,12 +509,68 @@ class SensorPlacement(BaseModel):
             raise ValueError(f"expected a signed permutation of x, y, z, found {axis_map}")
         return axis_map
 
+    @field_validator("rotation", mode="before")
+    @classmethod
+    def _proper_rotation(cls, rotation: Any) -> Any:
+        if rotation is None:
+            return None
+        try:
+            array = np.array(rotation, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"expected a 3×3 rotation matrix or a quaternion (w, x, y, z), found {rotation!r}"
+            ) from None
+        if array.shape == (4,):
+            array = quaternion_matrix(array)
+        if array.shape != (3, 3) or not np.isfinite(array).all():
+            raise ValueError(f"expected a 3×3 rotation matrix or a quaternion (w, x, y, z), found shape {array.shape}")
+        error = float(np.abs(array @ array.T - np.eye(3)).max())
+        if error > 1e-4 or np.linalg.det(array) < 0:
+            raise ValueError(
+                f"expected a proper rotation (orthonormal, det +1), found R·Rᵀ off identity by {error:.2g} "
+                f"and det {np.linalg.det(array):.3g}"
+            )
+        u, _, vt = np.linalg.svd(array)  # the nearest exact rotation, so rounding in files does not accumulate
+        return tuple(tuple(float(x) for x in row) for row in u @ vt)
+
+    @model_validator(mode="after")
+    def _one_description(self) -> SensorPlacement:
+        if self.rotation is not None and self.axis_map != ("x", "y", "z"):
+            raise ValueError(
+                f"give either axis_map {self.axis_map} or rotation, not both (fold the permutation into the rotation)"
+            )
+        return self
+
     def matrix(self) -> np.ndarray:
         """3×3 matrix R with ``segment_vector = R @ chip_vector``."""
+        if self.rotation is not None:
+            return np.array(self.rotation, dtype=np.float64)
         rotation = np.zeros((3, 3))
         for row, axis in enumerate(self.axis_map):
             rotation[row, "xyz".index(axis.lstrip("-"))] = -1.0 if axis.startswith("-") else 1.0
         return rotation
+
+    def with_rotation(self, rotation: Any, source: str = "") -> SensorPlacement:
+        """This placement with ``rotation`` (matrix or quaternion) replacing its axis map / rotation."""
+        return SensorPlacement(
+            **{**self.model_dump(), "axis_map": ("x", "y", "z"), "rotation": rotation, "rotation_source": source}
+        )
+
+
+def quaternion_matrix(quaternion: Any) -> np.ndarray:
+    """3×3 rotation matrix of a quaternion ``(w, x, y, z)`` (normalised first; raises if it is ~zero)."""
+    q = np.asarray(quaternion, dtype=np.float64).reshape(4)
+    norm = float(np.linalg.norm(q))
+    if not np.isfinite(norm) or norm < 1e-9:
+        raise ValueError(f"expected a non-zero quaternion (w, x, y, z), found {tuple(q)}")
+    w, x, y, z = q / norm
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 @dataclass(frozen=True, eq=False)
