@@ -34,21 +34,19 @@ from pydantic import ValidationError as PydanticValidationError
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from hipkin_core.errors import HipkinError, ValidationError
+from hipkin_core.errors import HipkinError, ValidationError, pydantic_message
 from hipkin_core.labelling import (
-    _ROLE_KINDS,
     ROLES,
     ChainStage,
     LabellingChain,
     LabellingConfig,
     StageChoice,
-    _pydantic_message,
 )
 from hipkin_core.outputs import check_output_folder, output_folder, reporting_os_errors
+from hipkin_core.stages import StageKind
 from hipkin_core.weights import MissingWeightsError
 
 console = Console()
-errors = Console(stderr=True)
 
 #: Roles a chain can go without; ``--lifter none`` etc.
 OPTIONAL_ROLES = ("pose2d", "lifter", "pose3d", "filter")
@@ -212,7 +210,7 @@ def build_config(preset: str, config: Path | None, named: dict[str, str | None],
     try:
         return LabellingConfig.model_validate(base)
     except PydanticValidationError as error:
-        raise ValidationError(f"the labelling chain: {_pydantic_message(error)}") from None
+        raise ValidationError(pydantic_message("the labelling chain", error)) from None
 
 
 def _parse_set(item: str) -> tuple[str, str, Any]:
@@ -242,7 +240,7 @@ def build_chain(config: LabellingConfig, *, allow_random_weights: bool, registry
         choice: StageChoice | None = getattr(config, role)
         if choice is None:
             continue
-        spec = _spec(registry, _ROLE_KINDS[role], role, choice.name)
+        spec = _spec(registry, StageKind(role), role, choice.name)
         try:
             stage = spec.create(**choice.params)
         except TypeError as error:  # a parameter the stage does not take
