@@ -8,8 +8,9 @@ The walking criteria of issue 13 (knee peaks of 40–75 deg per stride, left/rig
 half a cycle apart, no frame-to-frame jump over 15 deg after filtering) are asserted as they are. The
 offline default (yolov8 + yolo-pose with the shipped YOLO11n-pose weights → sagittal-2d → savgol) does
 not meet them yet — measured on this clip (see docs/label.md): knee peaks 39.3–77.1 deg, both knees
-peaking together every ~0.58 s (the left and right legs are confused when they cross, so each knee
-trace shows both swings), and jumps of up to 24 deg. Those three tests are strict expected failures
+peaking at the same times every ~0.58 s (once per step, not per stride: left/right swaps of the 2D
+model or stance flexion — not settled, see docs/label.md), and jumps of up to 24 deg. Those three
+tests are strict expected failures
 with the measured numbers, so a chain that fixes them turns them into failures to be un-marked. The
 alternative offline chain (the shipped sim lifter → paper-3d) is worse here: knee peaks of ~15 deg.
 """
@@ -96,7 +97,7 @@ def test_knee_peaks_are_40_to_75_degrees_per_stride(labelled):
         assert ((peaks >= 40) & (peaks <= 75)).all(), f"{side} knee peaks {np.round(peaks, 1)}"
 
 
-@pytest.mark.xfail(strict=True, reason=f"both knees peak together every ~0.58 s (legs confused), {MEASURED}")
+@pytest.mark.xfail(strict=True, reason=f"both knees peak at the same times every ~0.58 s, {MEASURED}")
 def test_left_and_right_knees_alternate_half_a_cycle_apart(labelled):
     _, rows = labelled
     left, _ = stride_peaks(*knee(rows, "left"))
