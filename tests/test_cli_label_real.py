@@ -10,8 +10,8 @@ offline default (yolov8 + yolo-pose with the shipped YOLO11n-pose weights → sa
 not meet them yet — measured on this clip (see docs/label.md): knee peaks 39.3–77.1 deg, both knees
 peaking at the same times every ~0.58 s (once per step, not per stride: left/right swaps of the 2D
 model or stance flexion — not settled, see docs/label.md), and jumps of up to 24 deg. Those three
-tests are strict expected failures
-with the measured numbers, so a chain that fixes them turns them into failures to be un-marked. The
+tests are strict expected failures with the measured numbers, so a chain that fixes them turns
+them into failures to be un-marked. The
 alternative offline chain (the shipped sim lifter → paper-3d) is worse here: knee peaks of ~15 deg.
 """
 
