@@ -80,11 +80,6 @@ PRESETS = {"default": DEFAULT_PRESET, "paper": PAPER_PRESET}
 #: of the stage): ViTPose has a random mode; YOLO and VideoPose3D do not, so the offline weights run.
 _STAND_INS = {"detector": "yolo11n-pose", "pose2d": "random", "lifter": "videopose3d-sim"}
 
-#: The keypoints each angle column depends on (their lowest score is the column's confidence).
-_ANGLE_JOINTS = {
-    "hip_flexion": ("shoulder", "hip", "knee"),
-    "knee_flexion": ("hip", "knee", "ankle"),
-}
 
 VideoArg = Annotated[Path, typer.Argument(help="The video to label (MP4, MOV, AVI, ...).")]
 StageOpt = Annotated[Optional[str], typer.Option(help="Stage by registry name (replaces the preset's).")]
@@ -171,7 +166,7 @@ def label(
             provenance["cache"] = {**provenance["cache"], "folder": ".cache (in the --out folder)"}
         if notes["meaningless"]:
             provenance["meaningless_because"] = notes["meaningless"]
-        write_outputs(tmp, clip, labels, provenance, overlay=overlay)
+        write_outputs(tmp, clip, labels, provenance, overlay=overlay, extractor=chain.stages["angles"].stage)
         if frame_cache is not None:
             os.replace(working, tmp / ".cache")
     if not cache:
@@ -379,30 +374,29 @@ def _unique(caught: list[warnings.WarningMessage]) -> list[str]:
 
 
 # ---------------------------------------------------------------------------------------------- outputs
-def confidences(labels: Any) -> dict[str, np.ndarray]:
-    """Per angle column: the lowest 2D keypoint score of the joints it depends on (0 where the subject
-    was not detected), when the chain produced 2D keypoints."""
-    keypoints = labels.keypoints2d
-    if keypoints is None or keypoints.scores is None:
-        return {}
-    joints = list(keypoints.layout.joints)
-    scores = np.nan_to_num(np.asarray(keypoints.scores, dtype=float), nan=0.0)
-    out = {}
-    for column in labels.angles.columns:
-        side, _, kind = column.partition("_")
-        names = [f"{side}_{joint}" for joint in _ANGLE_JOINTS.get(kind, ())]
-        if not names or not all(name in joints for name in names):
-            continue
-        value = scores[:, [joints.index(name) for name in names]].min(axis=1)
-        out[f"{column}_confidence"] = np.where(labels.track.found & ~labels.track.interpolated, value, 0.0)
-    return out
+def confidences(labels: Any, extractor: Any = None) -> tuple[dict[str, np.ndarray], dict[str, Any] | None]:
+    """Per angle column its label confidence in [0, 1] (:mod:`hipkin_core.label_confidence`: keypoint
+    scores of the joints it uses, track gaps, the far side of a single view, suspected leg swaps), and
+    the confidence summary; none where the chain gave no keypoints to judge."""
+    from hipkin_core.label_confidence import video_label_confidence
+
+    if labels.keypoints2d is None and labels.keypoints3d is None:
+        return {}, None
+    confidence = video_label_confidence(labels, extractor=extractor)
+    values = confidence.for_angles(labels.angles)
+    columns = {f"{column}_confidence": values[:, i] for i, column in enumerate(labels.angles.columns)}
+    return columns, confidence.summary()
 
 
-def write_outputs(folder: Path, clip: Any, labels: Any, provenance: dict[str, Any], *, overlay: bool) -> None:
+def write_outputs(
+    folder: Path, clip: Any, labels: Any, provenance: dict[str, Any], *, overlay: bool, extractor: Any = None
+) -> None:
     """labels.csv, labels.mot, provenance.json, overlay.mp4 and angles.png in ``folder``."""
     from hipkin_core.sessions.opensim import write_mot
 
-    _write_csv(folder / "labels.csv", labels)
+    extra, summary = confidences(labels, extractor)
+    provenance["confidence"] = summary
+    _write_csv(folder / "labels.csv", labels, extra)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         write_mot(labels.angles, folder / "labels.mot", name=Path(clip.source).stem)
@@ -423,9 +417,8 @@ def write_outputs(folder: Path, clip: Any, labels: Any, provenance: dict[str, An
     (folder / "provenance.json").write_text(json.dumps(provenance, indent=2, default=repr), encoding="utf-8")
 
 
-def _write_csv(path: Path, labels: Any) -> None:
+def _write_csv(path: Path, labels: Any, extra: dict[str, np.ndarray]) -> None:
     track = labels.track
-    extra = confidences(labels)
     state = np.where(track.interpolated, "interpolated", np.where(track.found, "detected", "missing"))
     with open(path, "w", newline="", encoding="utf-8") as handle:
         writer = csv.writer(handle)
