@@ -27,6 +27,20 @@ def register_stages(register):
     register("detector", "toy-blobs", "tests.fake_vision:BlobDetector", summary="toy detector")
     register("pose2d", "toy-dots", "tests.fake_vision:ColourDotPose", summary="toy 2D pose", produces="coco17")
     register("lifter", "toy-depth", "tests.fake_vision:DepthLifter", summary="toy lifter", produces="h36m17")
+    register("detector", "toy-flaky", "tmp_label_toys:FlakyDetector", summary="counts frames, can fail")
+
+
+from tests.fake_vision import BlobDetector
+
+SEEN = {"frames": 0, "fail_after": None}
+
+
+class FlakyDetector(BlobDetector):
+    def detect_batch(self, images, times):
+        if SEEN["fail_after"] is not None and SEEN["frames"] + len(images) > SEEN["fail_after"]:
+            raise KeyboardInterrupt  # as Ctrl-C would
+        SEEN["frames"] += len(images)
+        return super().detect_batch(images, times)
 """
 TOYS = ["--detector", "toy-blobs", "--pose2d", "toy-dots"]
 FRAMES = 45
@@ -122,6 +136,26 @@ def test_an_existing_out_is_refused_and_force_reuses_the_cache(walk, tmp_path, c
     code, text = run([*args, "--force", "--set", "detector.padding=5.0"], capsys)
     segments = json.loads((out / "provenance.json").read_text())["cache"]["segments"]
     assert code == 0 and segments["detections"] == {"cached": 0, "computed": FRAMES}
+
+
+def test_an_interrupted_label_run_resumes_from_its_cache(walk, tmp_path, capsys):
+    import tmp_label_toys
+
+    video, _ = walk
+    out = tmp_path / "labels"
+    args = [video, "--out", out, "--detector", "toy-flaky", "--pose2d", "toy-dots", "--no-overlay"]
+    tmp_label_toys.SEEN.update(frames=0, fail_after=20)
+    code, text = run(args, capsys)
+    assert code == 130, text  # interrupted, as by Ctrl-C
+    assert tmp_label_toys.SEEN["frames"] == 16 and not out.exists()  # two batches of 8 done and kept
+    assert (tmp_path / ".labels.cache").is_dir(), "the working cache beside --out was not kept"
+    tmp_label_toys.SEEN.update(frames=0, fail_after=None)
+    code, text = run(args, capsys)
+    assert code == 0, text
+    assert tmp_label_toys.SEEN["frames"] == FRAMES - 16, "the cached frames were detected again"
+    segments = json.loads((out / "provenance.json").read_text())["cache"]["segments"]
+    assert segments["detections"] == {"cached": 16, "computed": FRAMES - 16}
+    assert (out / ".cache").is_dir() and not (tmp_path / ".labels.cache").exists()
 
 
 def test_a_toml_config_and_set_parameters(walk, tmp_path, capsys):
