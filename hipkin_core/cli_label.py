@@ -166,7 +166,17 @@ def label(
             provenance["cache"] = {**provenance["cache"], "folder": ".cache (in the --out folder)"}
         if notes["meaningless"]:
             provenance["meaningless_because"] = notes["meaningless"]
-        write_outputs(tmp, clip, labels, provenance, overlay=overlay, extractor=chain.stages["angles"].stage)
+        with _bars() as bars:
+            task = bars.add_task("overlay", total=len(labels.track), visible=overlay)
+            write_outputs(
+                tmp,
+                clip,
+                labels,
+                provenance,
+                overlay=overlay,
+                extractor=chain.stages["angles"].stage,
+                progress=lambda done, total: bars.update(task, completed=done, total=total),
+            )
         if frame_cache is not None:
             os.replace(working, tmp / ".cache")
     if not cache:
@@ -315,9 +325,13 @@ def _open_cache(folder: Path, clip: Any) -> Any:
     return LabelCache(folder, identity)
 
 
-def _run(chain: Any, clip: Any, frame_cache: Any) -> Any:
+def _bars() -> Progress:
     columns = (TextColumn("{task.description:<10}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
-    with Progress(*columns, console=console, transient=not console.is_terminal) as bars:
+    return Progress(*columns, console=console, transient=not console.is_terminal)
+
+
+def _run(chain: Any, clip: Any, frame_cache: Any) -> Any:
+    with _bars() as bars:
         tasks: dict[str, Any] = {}
 
         def progress(step: str, done: int, total: int | None) -> None:
@@ -389,7 +403,14 @@ def confidences(labels: Any, extractor: Any = None) -> tuple[dict[str, np.ndarra
 
 
 def write_outputs(
-    folder: Path, clip: Any, labels: Any, provenance: dict[str, Any], *, overlay: bool, extractor: Any = None
+    folder: Path,
+    clip: Any,
+    labels: Any,
+    provenance: dict[str, Any],
+    *,
+    overlay: bool,
+    extractor: Any = None,
+    progress: Any = None,
 ) -> None:
     """labels.csv, labels.mot, provenance.json, overlay.mp4 and angles.png in ``folder``."""
     from hipkin_core.sessions.opensim import write_mot
@@ -405,7 +426,7 @@ def write_outputs(
     if overlay:
         from hipkin_core.overlay import write_overlay
 
-        write_overlay(clip, labels, folder / "overlay.mp4")
+        write_overlay(clip, labels, folder / "overlay.mp4", progress=progress)
         written.append("overlay.mp4")
     try:
         plot_angles(labels, folder / "angles.png", title=Path(clip.source).name)
