@@ -7,9 +7,10 @@ Method, per sensor (its channels as they are, i.e. after the placement's current
    reads +1 g pointing up. The still is found automatically (the first run of at least ``min_still_s``
    in which every gyroscope of the recording stays under ``still_rate`` rad/s) or given as
    ``still=(start_s, stop_s)``.
-2. **Thighs: the functional flexion axis (segment ``z``)** — the principal axis of the angular rate
-   over the movement samples (second moment; a thigh swinging in gait or in hip flexion turns mostly
-   about its medio-lateral axis), with its component along ``y`` removed; ``x = y × z``. Its sign is the
+2. **Thighs: the functional flexion axis (segment ``z``)** — the principal axis (second moment) of the
+   angular rate's component across ``y`` over the movement samples: rotation about the long axis
+   (turning, internal/external rotation) is removed first, and of what is left a thigh swinging in gait
+   or in hip flexion turns mostly about its medio-lateral axis; ``x = y × z``. Its sign is the
    one for which the thigh is on average flexed (tilted towards ``+x``) during the movement: the mean
    specific force along ``x`` over the movement is positive (walking: mean thigh flexion of a few degrees;
    hip-flexion movements: all flexion). Linear accelerations average out over strides.
@@ -26,8 +27,8 @@ medio-lateral axis by several degrees (measured on the simulator: up to ≈8° i
 hip-flexion movements; see ``tests/test_calibration.py``); hip-flexion swings give the cleaner axis.
 
 Each sensor gets a :class:`SensorCalibration` with its rotation and residuals — the spread of the still's
-gravity direction, the share of the movement's angular-rate energy about the chosen axis, how far that
-axis was from horizontal, the sign cue's strength — and ``ok`` when all are within bounds.
+gravity direction, the share of the across-the-long-axis rate energy about the chosen axis
+(flexion over ab/adduction), the sign cue's strength — and ``ok`` when all are within bounds.
 :func:`calibrate` returns the calibrated recording (channels rotated) whose placements hold the composed
 full rotation (``rotation_source = "calibration"``).
 """
@@ -53,8 +54,7 @@ STILL_RATE = 0.15
 MOVING_RATE = 0.5
 #: Bounds of ``SensorCalibration.ok``.
 MAX_STILL_SPREAD_DEG = 3.0
-MIN_AXIS_SHARE = 0.5
-MAX_AXIS_TILT_DEG = 35.0
+MIN_AXIS_SHARE = 0.6
 MIN_SIGN_STRENGTH = 0.02  # sin of ≈1° mean flexion
 _LOWPASS_S = 0.2
 
@@ -69,7 +69,7 @@ class SensorCalibration:
     still_spread_deg: float  # RMS angle of the still's samples from their mean direction
     axis: str  # "z" (flexion axis, thighs) or "none" (gravity only, pelvis)
     axis_share: float | None  # share of the movement's angular-rate energy about the principal axis
-    axis_tilt_deg: float | None  # angle of the principal axis from the plane ⊥ up (0: horizontal)
+    long_axis_share: float | None  # share of the rate energy about the long axis (turning; not used)
     sign_strength: float | None  # |mean forward tilt| in the movement (sin of the mean flexion)
     rotation_deg: float  # how far the calibration turned the channels
 
@@ -79,12 +79,8 @@ class SensorCalibration:
             return False
         if self.axis == "none":
             return True
-        assert self.axis_share is not None and self.axis_tilt_deg is not None and self.sign_strength is not None
-        return (
-            self.axis_share >= MIN_AXIS_SHARE
-            and self.axis_tilt_deg <= MAX_AXIS_TILT_DEG
-            and self.sign_strength >= MIN_SIGN_STRENGTH
-        )
+        assert self.axis_share is not None and self.sign_strength is not None
+        return self.axis_share >= MIN_AXIS_SHARE and self.sign_strength >= MIN_SIGN_STRENGTH
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -95,7 +91,7 @@ class SensorCalibration:
             "still_spread_deg": round(self.still_spread_deg, 3),
             "axis": self.axis,
             "axis_share": _rounded(self.axis_share, 4),
-            "axis_tilt_deg": _rounded(self.axis_tilt_deg, 3),
+            "long_axis_share": _rounded(self.long_axis_share, 4),
             "sign_strength": _rounded(self.sign_strength, 4),
             "rotation_deg": round(self.rotation_deg, 3),
         }
@@ -168,16 +164,19 @@ def rotation_angle_deg(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _principal_horizontal(gyro: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, float, float]:
-    moment = gyro.T @ gyro / max(len(gyro), 1)
-    values, vectors = np.linalg.eigh(moment)
-    axis = vectors[:, -1]
-    share = float(values[-1] / max(values.sum(), 1e-12))
-    horizontal = axis - (axis @ up) * up
-    size = float(np.linalg.norm(horizontal))
-    if size < 1e-6:
-        raise ValidationError("calibrate: the movement's main rotation is about the vertical; flex the hips")
-    tilt = math.degrees(math.asin(min(1.0, abs(float(axis @ up)))))
-    return horizontal / size, share, tilt
+    """The principal axis of the angular rate's component ⊥ ``up`` (rotation about the long axis —
+    turning, internal/external rotation — removed first), its share of that component's energy (the
+    larger of the two in-plane eigenvalues over their sum) and the share of all rate energy about ``up``."""
+    along = gyro @ up
+    across = gyro - np.outer(along, up)
+    values, vectors = np.linalg.eigh(across.T @ across / max(len(gyro), 1))
+    axis = vectors[:, -1] - (vectors[:, -1] @ up) * up
+    size = float(np.linalg.norm(axis))
+    if size < 1e-6 or values[-1] <= 0:
+        raise ValidationError("calibrate: the movement has no rotation across the segment's long axis; flex the hips")
+    share = float(values[-1] / (values[-1] + max(float(values[-2]), 0.0)))
+    long_axis = float(np.sum(along**2) / max(float(np.sum(gyro**2)), 1e-12))
+    return axis / size, share, long_axis
 
 
 def _calibrate_sensor(recording: ImuRecording, segment: str, still: slice, moving: np.ndarray) -> SensorCalibration:
@@ -187,46 +186,34 @@ def _calibrate_sensor(recording: ImuRecording, segment: str, still: slice, movin
     up = mean / gravity
     directions = accel[still] / np.linalg.norm(accel[still], axis=1, keepdims=True)
     spread = math.degrees(float(np.sqrt(np.mean(np.arccos(np.clip(directions @ up, -1, 1)) ** 2))))
+    share = long_axis = strength = None
     if segment == "pelvis":
-        return _gravity_only(segment, up, gravity, spread)
-    axis, share, tilt = _principal_horizontal(_block(recording, segment, "gyro")[moving], up)
-    lateral = axis
-    forward_tilt = float(np.mean(accel[moving] @ np.cross(up, lateral))) / gravity
-    if forward_tilt < 0:
-        lateral = -lateral
-    rotation = np.stack((np.cross(up, lateral), up, lateral))
-    u, _, vt = np.linalg.svd(rotation)
-    rotation = u @ vt
+        rotation, kind = _gravity_only(up), "none"
+    else:
+        lateral, share, long_axis = _principal_horizontal(_block(recording, segment, "gyro")[moving], up)
+        forward_tilt = float(np.mean(accel[moving] @ np.cross(up, lateral))) / gravity
+        if forward_tilt < 0:
+            lateral = -lateral
+        u, _, vt = np.linalg.svd(np.stack((np.cross(up, lateral), up, lateral)))
+        rotation, kind, strength = u @ vt, "z", abs(forward_tilt)
     return SensorCalibration(
         segment=segment,
         rotation=rotation,
         gravity_mps2=gravity,
         still_spread_deg=spread,
-        axis="z",
+        axis=kind,
         axis_share=share,
-        axis_tilt_deg=tilt,
-        sign_strength=abs(forward_tilt),
+        long_axis_share=long_axis,
+        sign_strength=strength,
         rotation_deg=_angle_deg(rotation),
     )
 
 
-def _gravity_only(segment: str, up: np.ndarray, gravity: float, spread: float) -> SensorCalibration:
+def _gravity_only(up: np.ndarray) -> np.ndarray:
     """The smallest rotation taking ``up`` onto ``+y`` (the heading about the vertical is kept)."""
     axis = np.cross(up, np.array([0.0, 1.0, 0.0]))
     angle = math.atan2(float(np.linalg.norm(axis)), float(up[1]))
-    rotvec = axis / max(float(np.linalg.norm(axis)), 1e-15) * angle
-    rotation = rotation_from_rotvec(rotvec)
-    return SensorCalibration(
-        segment=segment,
-        rotation=rotation,
-        gravity_mps2=gravity,
-        still_spread_deg=spread,
-        axis="none",
-        axis_share=None,
-        axis_tilt_deg=None,
-        sign_strength=None,
-        rotation_deg=_angle_deg(rotation),
-    )
+    return rotation_from_rotvec(axis / max(float(np.linalg.norm(axis)), 1e-15) * angle)
 
 
 def calibrate(
