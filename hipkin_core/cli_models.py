@@ -23,6 +23,7 @@ from rich.table import Table
 from hipkin_core.errors import HipkinError, ValidationError
 from hipkin_core.models import training_samples_per_subject
 from hipkin_core.outputs import check_output_file, check_output_folder, output_file, output_folder, reporting_os_errors
+from hipkin_core.progress import table_console
 
 console = Console()
 
@@ -193,7 +194,7 @@ def _print_summary(evaluations) -> None:
             *(f"{m:.2f} ± {s:.2f}" if s == s else f"{m:.2f}" for m, s in zip(summary.mean, summary.sd)),
             f"{float(sum(summary.mean) / len(summary.mean)):.2f}",
         )
-    console.print(table)
+    table_console(console).print(table)
 
 
 @reporting_os_errors

@@ -20,7 +20,7 @@ from rich.table import Table
 from hipkin_core import weights as weights_module
 from hipkin_core.errors import HipkinError
 from hipkin_core.plugins import get_registry
-from hipkin_core.progress import step
+from hipkin_core.progress import step, table_console
 from hipkin_core.stages import StageKind
 from hipkin_core.weights import Weights
 
@@ -132,8 +132,7 @@ def list_weights(
                 _SHORT_CHECKSUM.get(weights.checksum_kind, weights.checksum_kind),
                 f"[{colours.get(kind, 'cyan')}]{kind}[/]",
             )
-        # A log or a pipe gets the table unwrapped (one row per line); a terminal gets its own width.
-        (console if console.is_terminal else Console(width=max(console.width, 240))).print(table)
+        table_console(console).print(table)
 
 
 @app.command("path")

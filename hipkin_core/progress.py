@@ -24,4 +24,13 @@ def step(console: Console, message: str) -> Iterator[None]:
     yield
 
 
-__all__ = ["step"]
+def table_console(console: Console) -> Console:
+    """Where to print a table: ``console`` itself in a terminal (its own width); in a log or a pipe, which
+    has no width to fit, a console wide enough that whole column names stay on one line (rich would
+    otherwise wrap or cut them at its default of 80 columns)."""
+    if console.is_terminal:
+        return console
+    return Console(width=max(console.width, 240), file=console.file)
+
+
+__all__ = ["step", "table_console"]

@@ -36,7 +36,10 @@ GOLDEN = np.load(FIXTURES / "vitpose_mmpose.npz")
 META = json.loads((FIXTURES / "vitpose_mmpose.json").read_text())
 IMAGE, BOXES = GOLDEN["image"], GOLDEN["boxes"]
 HEATMAP_ATOL = 1e-4  # the issue's bound; float32 sums in a different order differ by ~1e-6
-PIXEL_ATOL = 1e-3  # keypoints in image pixels: heatmap pixels × the crop's ~4 px per heatmap pixel
+# Keypoints in image pixels (the crop's ~4 px per heatmap pixel): even a DARK step under one heatmap pixel
+# turns the heatmaps' ~1e-7 float noise (summation order varies with threads and load) into up to ~4e-3 px
+# on random weights' flat peaks (measured); the decoding itself is checked exactly on mmpose's own heatmaps.
+PIXEL_ATOL = 1e-2
 
 
 def _architecture(name: str) -> VitPoseArchitecture:

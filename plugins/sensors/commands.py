@@ -46,12 +46,13 @@ def simulate(
     from hipkin_plugins.sensors.simulator.simulate import simulate_sessions
 
     protocols = [p.strip() for p in (protocol.split(";") if ":" in protocol else protocol.split(",")) if p.strip()]
+    gaits = _gaits(gait)  # the options first: a typo is named before the folder is looked at
     started = time.perf_counter()
     # The folder is checked and locked before the simulation (a second run into it is refused).
     with dataset_target(out, overwrite=overwrite, option="--overwrite"):
-        with step(console, f"simulating {subjects} subject(s) × {', '.join(_gaits(gait))} × {', '.join(protocols)}"):
+        with step(console, f"simulating {subjects} subject(s) × {', '.join(gaits)} × {', '.join(protocols)}"):
             try:
-                sessions = simulate_sessions(subjects, _gaits(gait), protocols, seed=seed, rate_hz=rate)
+                sessions = simulate_sessions(subjects, gaits, protocols, seed=seed, rate_hz=rate)
             except pydantic.ValidationError as error:
                 raise ValidationError(pydantic_message(f"--protocol {protocol!r}", error)) from None
             write_dataset(sessions, out, overwrite=overwrite, option="--overwrite")
