@@ -1,5 +1,6 @@
-"""``hipkin import`` (another system's IMU export → a session) and ``hipkin calibrate`` (sensor-to-segment
-rotations from a standing still and movement). See ``docs/real-data.md``."""
+"""``hipkin import`` (another system's IMU export → a session, :mod:`hipkin_core.importing`) and
+``hipkin calibrate`` (sensor-to-segment rotations from a standing still and movement,
+:mod:`hipkin_core.calibration`). See ``docs/real-data.md``."""
 
 from __future__ import annotations
 
@@ -9,11 +10,16 @@ from typing import Annotated, Optional
 
 import typer
 
+from hipkin_core.errors import ValidationError
 from hipkin_core.outputs import check_output_file, reporting_os_errors
+
+SessionOut = Annotated[Path, typer.Option(help="Session to write (<out>.csv and <out>.json).")]
+ForceOpt = Annotated[bool, typer.Option("--force", help="Replace an existing session at --out.")]
 
 
 def register(app: typer.Typer) -> None:
     app.command("import")(import_command)
+    app.command("calibrate")(calibrate_command)
 
 
 def _say(command: str, text: str) -> None:
@@ -30,14 +36,14 @@ def _check_targets(out: Path, force: bool) -> None:
 @reporting_os_errors
 def import_command(
     mapping: Annotated[Path, typer.Argument(help="TOML mapping: files, columns, units, clock, mountings, labels.")],
-    out: Annotated[Path, typer.Option(help="Session to write (<out>.csv and <out>.json).")],
+    out: SessionOut,
     data: Annotated[
         Optional[Path], typer.Option(help="Folder the mapping's file names are relative to (default: its folder).")
     ] = None,
     rate: Annotated[
         Optional[float], typer.Option(help="Resample to this rate in Hz (anti-aliased; e.g. the model's 50).")
     ] = None,
-    force: Annotated[bool, typer.Option("--force", help="Replace an existing session at --out.")] = False,
+    force: ForceOpt = False,
 ) -> None:
     """Import another system's CSV/TSV IMU export (and angle labels) as a hipkin session."""
     from hipkin_core.importing import import_session, load_mapping
@@ -56,3 +62,50 @@ def import_command(
         + (", labels" if session.labels is not None else ", no labels")
         + f" → {csv_path}",
     )
+
+
+def _still_window(text: str | None) -> tuple[float, float] | None:
+    if text is None:
+        return None
+    try:
+        start, stop = (float(x) for x in text.split(","))
+    except ValueError:
+        raise ValidationError(f"--still {text!r}: expected START,STOP in seconds, e.g. 0.5,4.5") from None
+    if not stop > start:
+        raise ValidationError(f"--still {text!r}: STOP must be after START")
+    return start, stop
+
+
+@reporting_os_errors
+def calibrate_command(
+    session: Annotated[Path, typer.Argument(help="Session to calibrate (its .csv, .json or stem).")],
+    out: SessionOut,
+    still: Annotated[
+        Optional[str], typer.Option(help="The standing still as START,STOP seconds (default: found).")
+    ] = None,
+    accept_poor: Annotated[
+        bool, typer.Option("--accept-poor", help="Write the session even when a residual is out of bounds.")
+    ] = False,
+    force: ForceOpt = False,
+) -> None:
+    """Estimate each sensor's rotation into its segment frame (standing still + strides or hip flexion)."""
+    from hipkin_core.calibration import calibrate
+    from hipkin_core.sessions import read_session, write_session
+
+    _check_targets(out, force)
+    source = read_session(session)
+    result = calibrate(source, still=_still_window(still))
+    for segment, sensor in result.sensors.items():
+        fields = sensor.as_dict()
+        shown = ", ".join(f"{k} {v}" for k, v in fields.items() if k not in ("segment", "rotation") and v is not None)
+        _say("calibrate", f"{segment}: {shown}")
+    if not result.ok and not accept_poor:
+        poor = [s for s, c in result.sensors.items() if not c.ok]
+        raise ValidationError(
+            f"calibrate: residuals out of bounds for {', '.join(poor)} (see above); record a longer still or "
+            "clearer hip-flexion movements, or write it anyway with --accept-poor"
+        )
+    extra = {**source.metadata.extra, "calibration": result.as_dict()}
+    calibrated = source.replace(imu=result.recording, metadata=source.metadata.model_copy(update={"extra": extra}))
+    csv_path, _ = write_session(calibrated, out, overwrite=force)
+    _say("calibrate", f"still {result.still[0]:.2f}–{result.still[1]:.2f} s, ok={result.ok} → {csv_path}")

@@ -15,6 +15,8 @@ import pytest
 
 from hipkin_core.calibration import calibrate
 from hipkin_core.importing import import_session, load_mapping
+from hipkin_core.sessions import read_session
+from tests.test_import import _hipkin
 
 ROOT = Path(__file__).resolve().parents[1]
 XSENS = ROOT / ".." / "shared" / "data" / "real" / "opensense_xsens"
@@ -50,3 +52,22 @@ def test_the_real_trial_calibrates_with_small_residuals_and_plausible_thigh_angl
         low, median, high = np.percentile(flexion[walking], [5, 50, 95])
         assert -15.0 < low < 5.0 and 3.0 < median < 15.0 and 20.0 < high < 45.0, (segment, low, median, high)
         assert np.percentile(np.abs(sideways[walking]), 90) < 20.0
+
+
+def test_import_then_calibrate_from_the_command_line(tmp_path: Path, capsys) -> None:
+    walk, calibrated = tmp_path / "walk", tmp_path / "walk_calibrated"
+    assert _hipkin("import", str(MAPPING), "--data", str(XSENS), "--out", str(walk), "--rate", "50") == 0
+    assert _hipkin("calibrate", str(walk), "--out", str(calibrated)) == 0
+    err = capsys.readouterr().err
+    assert "left_thigh: ok True" in err and "ok=True" in err
+    session = read_session(calibrated.with_suffix(".csv"))
+    assert session.imu.rate_hz == 50.0
+    assert session.metadata.extra["calibration"]["ok"] is True
+    assert session.metadata.extra["import"]["resampled_to_hz"] == 50.0
+    for segment in ("pelvis", "left_thigh", "right_thigh"):
+        placement = session.imu.placements[segment]
+        assert placement.rotation_source == "calibration" and placement.device == "Xsens MTw"
+    assert _hipkin("calibrate", str(walk), "--out", str(calibrated)) == 1
+    assert "pass --force" in capsys.readouterr().err.replace("\n", "")
+    assert _hipkin("calibrate", str(walk), "--out", str(tmp_path / "other"), "--still", "3,1") == 1
+    assert "STOP must be after START" in capsys.readouterr().err.replace("\n", "")
