@@ -9,9 +9,10 @@ A TOML **mapping** (:class:`ImportMapping`, validated with pydantic) says how to
   (row ``i`` is at ``i / rate_hz``). ``rate_hz`` is the nominal rate in every case.
 * ``[sensors.<segment>]`` for ``pelvis``, ``left_thigh`` and ``right_thigh``: its ``file`` (relative to the
   data folder), the three ``accel`` columns (``accel_unit`` ``m/s^2`` or ``g``; specific force, +1 g up at
-  rest), the three ``gyro`` columns (``gyro_unit`` ``rad/s`` or ``deg/s``) **or** nine ``orientation``
-  columns (the sensor's orientation matrix, row-major, ``earth_vector = O @ sensor_vector``) from which the
-  angular rate is derived (see :func:`angular_rate_from_orientation`), and the fixed ``mounting``: a 3×3
+  rest), the three ``gyro`` columns (``gyro_unit`` ``rad/s`` or ``deg/s``) **or** ``orientation``
+  columns — nine (the sensor's orientation matrix, row-major, ``earth_vector = O @ sensor_vector``) or
+  four (the same orientation as a unit quaternion ``w, x, y, z``) — from which the angular rate is
+  derived (see :func:`angular_rate_from_orientation`), and the fixed ``mounting``: a 3×3
   matrix or a quaternion ``(w, x, y, z)``, ``segment_vector = M @ sensor_vector`` (identity when unknown;
   ``hipkin calibrate`` then estimates it). The mounting is applied to the data and stored in the
   session's placement (``rotation_source = "import"``).
@@ -92,7 +93,7 @@ class SensorMapping(_Strict):
     accel_unit: Literal["m/s^2", "g"] = "m/s^2"
     gyro: tuple[str, str, str] | None = None
     gyro_unit: Literal["rad/s", "deg/s"] = "rad/s"
-    orientation: tuple[str, str, str, str, str, str, str, str, str] | None = None
+    orientation: tuple[str, ...] | None = None
     mounting: Any = None
     device: str = ""
     location: str = ""
@@ -101,6 +102,11 @@ class SensorMapping(_Strict):
 
     @model_validator(mode="after")
     def _rate_source(self) -> SensorMapping:
+        if self.orientation is not None and len(self.orientation) not in (4, 9):
+            raise ValueError(
+                f"orientation: expected 9 matrix columns (row-major) or 4 quaternion columns (w, x, y, z), "
+                f"found {len(self.orientation)}"
+            )
         if self.gyro is None and self.orientation is None:
             raise ValueError("give gyro columns, or orientation columns to derive the angular rate from")
         return self
@@ -290,7 +296,18 @@ def angular_rate_from_orientation(orientation: np.ndarray, ticks: np.ndarray, ra
 
 
 def _orientations(source: Table, columns: Sequence[str]) -> np.ndarray:
-    matrices = np.stack([source.column(c) for c in columns], axis=1).reshape(-1, 3, 3)
+    """(N, 3, 3) orientation matrices from 9 row-major matrix columns or 4 quaternion columns (w, x, y, z)."""
+    stacked = np.stack([source.column(c) for c in columns], axis=1)
+    if len(columns) == 4:
+        norm = np.linalg.norm(stacked, axis=1)
+        if (np.abs(norm - 1.0) > 1e-2).any():
+            bad = int(np.argmax(np.abs(norm - 1.0) > 1e-2))
+            raise ValidationError(
+                f"{source.path}: line {source.lines[bad]}, columns {columns[0]!r}…{columns[-1]!r}: the quaternion "
+                f"has norm {norm[bad]:.4g}, expected 1 (w, x, y, z)"
+            )
+        return np.asarray(Rotation.from_quat(stacked[:, [1, 2, 3, 0]]).as_matrix())
+    matrices = stacked.reshape(-1, 3, 3)
     error = np.abs(np.einsum("nij,nkj->nik", matrices, matrices) - np.eye(3)).max(axis=(1, 2))
     if (error > 1e-2).any():
         bad = int(np.argmax(error > 1e-2))

@@ -186,3 +186,45 @@ def test_angular_rate_from_orientation_recovers_a_body_frame_rate() -> None:
     orientation = np.stack([start @ rotation_from_rotvec(omega * k / RATE) for k in ticks])
     rate = angular_rate_from_orientation(orientation, ticks, RATE)
     np.testing.assert_allclose(rate, np.broadcast_to(omega, rate.shape), atol=1e-9)
+
+
+@pytest.mark.parametrize("form", ["matrix", "quaternion"])
+def test_rate_is_derived_from_orientation_columns_of_either_form(tmp_path: Path, form: str) -> None:
+    from scipy.spatial.transform import Rotation
+
+    omega = np.array([0.5, -0.8, 1.5])  # rad/s, sensor frame
+    count = 300
+    orientation = np.stack([rotation_from_rotvec(omega * k / RATE) for k in range(count)])
+    if form == "matrix":
+        names = [f"m{i}{j}" for i in range(3) for j in range(3)]
+        cells = orientation.reshape(count, 9)
+    else:
+        names = ["qw", "qx", "qy", "qz"]
+        xyzw = Rotation.from_matrix(orientation).as_quat()
+        cells = xyzw[:, [3, 0, 1, 2]]
+    header = ["n", "ax", "ay", "az", *names]
+    rows = [[k, 0.0, 9.81, 0.0, *cells[k]] for k in range(count)]
+    (tmp_path / "imu.tsv").write_text(
+        "\n".join(["\t".join(header)] + ["\t".join(f"{x:.12g}" for x in r) for r in rows])
+    )
+    sensors = "".join(
+        f'[sensors.{s}]\nfile = "imu.tsv"\naccel = ["ax", "ay", "az"]\norientation = {names}\n\n' for s in SEGMENTS
+    )
+    mapping = tmp_path / "m.toml"
+    mapping.write_text(f'[table]\ndelimiter = "\\t"\nrate_hz = {RATE}\ncounter_column = "n"\n\n{sensors}')
+    session = import_session(load_mapping(mapping), tmp_path)
+    gyro = np.stack([session.imu.channel(f"right_thigh_gyro_{a}") for a in "xyz"], axis=1)
+    np.testing.assert_allclose(gyro, np.broadcast_to(omega, gyro.shape), atol=1e-6)
+    assert session.metadata.extra["import"]["gyro_derived_from_orientation"] == list(SEGMENTS)
+
+
+def test_a_quaternion_that_is_not_unit_is_named(tmp_path: Path) -> None:
+    (tmp_path / "imu.csv").write_text("n,ax,ay,az,qw,qx,qy,qz\n0,0,9.81,0,1,0,0,0\n1,0,9.81,0,2,0,0,0\n")
+    sensors = "".join(
+        f'[sensors.{s}]\nfile = "imu.csv"\naccel = ["ax", "ay", "az"]\norientation = ["qw", "qx", "qy", "qz"]\n'
+        for s in SEGMENTS
+    )
+    mapping = tmp_path / "m.toml"
+    mapping.write_text(f"[table]\nrate_hz = {RATE}\n\n{sensors}")
+    with pytest.raises(ValidationError, match=r"imu\.csv: line 3, columns 'qw'…'qz': the quaternion has norm 2"):
+        import_session(load_mapping(mapping), tmp_path)
