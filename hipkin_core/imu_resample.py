@@ -6,8 +6,10 @@ Rules of :func:`resample_imu`:
   over the source rate as a fraction (denominator at most :data:`MAX_DENOMINATOR`; a ratio that is not
   such a fraction is refused). The low-pass filter is a Kaiser-windowed FIR (β = :data:`KAISER_BETA`,
   ≈ 80 dB stop band) of ``2 · HALF_LENGTH_PERIODS · max(up, down) + 1`` taps with its cut-off at
-  :data:`CUTOFF_FRACTION` of the lower of the two Nyquist frequencies: content below ≈ 0.8 × the new
-  Nyquist passes, content above the new Nyquist is removed instead of folding back (aliasing).
+  :data:`CUTOFF_FRACTION` of the lower of the two Nyquist frequencies: content up to ≈ 0.75 × the new
+  Nyquist passes (18 Hz at 50 Hz: within 0.5 %), content above the new Nyquist is removed instead of
+  folding back (aliasing) — to < 0.1 % from ≈ 1.1 × the new Nyquist (28 Hz at 50 Hz); a tone just above it
+  (26 Hz at 50 Hz) is only reduced to ≈ 6 % (the filter's transition band).
 * **Gaps stay gaps**: the recording is split where a time step exceeds :data:`GAP_PERIODS` source
   periods; each contiguous run is resampled on its own (nothing is interpolated across a gap) and its
   new time stamps start at the run's first time stamp, ``t0 + k / rate``, ending no later than the
