@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,6 +53,7 @@ from hipkin_core.errors import ValidationError, pydantic_message
 from hipkin_core.imu_resample import resample_session
 from hipkin_core.resample import resample_angles
 from hipkin_core.sessions.opensim import read_mot
+from hipkin_core.tomlfile import load_model
 
 STANDARD_GRAVITY = 9.80665
 _ACCEL_SCALE = {"m/s^2": 1.0, "g": STANDARD_GRAVITY}
@@ -165,17 +165,7 @@ class ImportMapping(_Strict):
 
 def load_mapping(path: Path) -> ImportMapping:
     """Read and validate a TOML mapping, or raise naming the file and the field."""
-    path = Path(path)
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as error:
-        raise ValidationError(f"{path}: cannot read the mapping ({error})") from None
-    except tomllib.TOMLDecodeError as error:
-        raise ValidationError(f"{path}: not valid TOML ({error})") from None
-    try:
-        return ImportMapping.model_validate(raw)
-    except pydantic.ValidationError as error:
-        raise ValidationError(pydantic_message(str(path), error)) from None
+    return load_model(ImportMapping, path, what="import mapping", root="mapping")
 
 
 # ------------------------------------------------------------------------------------------ the table
