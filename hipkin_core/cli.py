@@ -14,6 +14,7 @@ from rich.table import Table
 from hipkin_core import __version__, cli_import, cli_label, cli_models, cli_run, cli_weights
 from hipkin_core.errors import HipkinError
 from hipkin_core.plugins import CommandSpec, Registry, StageSpec, get_registry
+from hipkin_core.progress import print_error
 
 app = typer.Typer(
     name="hipkin",
@@ -277,14 +278,12 @@ def main(argv: list[str] | None = None) -> None:
         _add_plugin_commands(get_registry())
         app(args=argv, prog_name="hipkin")
     except HipkinError as error:
-        errors.print(f"[bold red]error:[/] {error}", highlight=False)
+        print_error(errors, error)
         sys.exit(1)
     except OSError as error:  # any command: the file and the reason, one line, no traceback
-        from rich.markup import escape
-
         from hipkin_core.outputs import os_error_message
 
-        errors.print(f"[bold red]error:[/] {escape(os_error_message(error))}", highlight=False, soft_wrap=True)
+        print_error(errors, os_error_message(error))
         sys.exit(1)
 
 

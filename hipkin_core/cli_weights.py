@@ -20,7 +20,7 @@ from rich.table import Table
 from hipkin_core import weights as weights_module
 from hipkin_core.errors import HipkinError
 from hipkin_core.plugins import get_registry
-from hipkin_core.progress import step, table_console
+from hipkin_core.progress import print_error, step, table_console
 from hipkin_core.stages import StageKind
 from hipkin_core.weights import Weights
 
@@ -42,7 +42,7 @@ def _one_line_errors() -> Iterator[None]:
     try:
         yield
     except HipkinError as error:
-        errors.print(f"[bold red]error:[/] {error}", highlight=False, soft_wrap=True)
+        print_error(errors, error)
         raise typer.Exit(1) from None
 
 

@@ -41,7 +41,8 @@ def load_estimator(path: str | Path, *, estimator: str | None = None, registry: 
     tried = []
     for spec in matching + undeclared:
         if spec.missing_requirements():
-            tried.append(f"{spec.name} (needs {', '.join(spec.missing_requirements())})")
+            install = f": {spec.install}" if spec.install else ""
+            tried.append(f"{spec.name} (needs {', '.join(spec.missing_requirements())}{install})")
             continue
         cls = _estimator_class(spec)
         if _can_load(cls, path):

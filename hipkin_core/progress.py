@@ -33,4 +33,12 @@ def table_console(console: Console) -> Console:
     return Console(width=max(console.width, 240), file=console.file)
 
 
-__all__ = ["step", "table_console"]
+def print_error(console: Console, message: object) -> None:
+    """``error: message`` on one line (never wrapped), the message printed as it is: square brackets in
+    it (``pip install 'hipkin[vision]'``, ``stages[0].name``) are text, not rich markup."""
+    from rich.markup import escape
+
+    console.print(f"[bold red]error:[/] {escape(str(message))}", highlight=False, soft_wrap=True)
+
+
+__all__ = ["print_error", "step", "table_console"]

@@ -9,6 +9,7 @@ so any exception other than a clean exit fails the test with its traceback.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import shutil
@@ -429,6 +430,14 @@ CASES: dict[str, Case] = {
 }
 
 
+#: Cases whose loader needs an optional module: without it (the torch-free core profile) the refusal must
+#: instead name the missing module and the extra that brings it.
+NEEDS = {
+    case: ("onnxruntime", "pip install 'hipkin[runtime]'")
+    for case in ("model-wrong-loader", "onnx-json-bad", "onnx-json-list", "onnx-json-wrong-types")
+}
+
+
 def _traceback_free(text: str) -> bool:
     return "Traceback" not in text and 'File "' not in text
 
@@ -437,6 +446,8 @@ def _traceback_free(text: str) -> bool:
 def test_bad_input_is_refused_cleanly(case, env, capsys, monkeypatch):
     monkeypatch.setattr(cli.errors, "width", 4000)  # one line must not be wrapped by the terminal width
     setup, words = CASES[case]
+    if case in NEEDS and importlib.util.find_spec(NEEDS[case][0]) is None:
+        words = NEEDS[case]
     args = setup(env)
     before = {p: p.read_bytes() for p in env.root.rglob("*") if p.is_file()}
     code, text = run(args, capsys)
