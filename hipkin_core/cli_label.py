@@ -73,6 +73,7 @@ PAPER_PRESET: dict[str, Any] = {
     "angles": "paper-3d",
     "filter": {"name": "savgol", "params": {"window": 50, "polyorder": 4}},
     "batch_size": 8,
+    "leg_identity": "model",  # the paper has no leg-identity step; --leg-identity continuity adds it
 }
 PRESETS = {"default": DEFAULT_PRESET, "paper": PAPER_PRESET}
 
@@ -108,6 +109,14 @@ def label(
     stride: Annotated[int, typer.Option(help="Label every n-th frame.")] = 1,
     start: Annotated[float, typer.Option(help="First second of the video to label.")] = 0.0,
     stop: Annotated[Optional[float], typer.Option(help="Second of the video to stop at (default: the end).")] = None,
+    leg_identity: Annotated[
+        Optional[str],
+        typer.Option(
+            "--leg-identity",
+            help="continuity: undo the 2D model's left/right leg swaps by temporal continuity (the default "
+            "preset's); model: keep its labels (the paper preset's).",
+        ),
+    ] = None,
     allow_random_weights: Annotated[
         bool,
         typer.Option(
@@ -125,7 +134,7 @@ def label(
 
     check_output_folder(out, force=force)
     named = dict(zip(ROLES, (detector, tracker, pose2d, lifter, pose3d, angles, filter)))
-    chosen = build_config(preset, config, named, set_ or [])
+    chosen = build_config(preset, config, named, set_ or [], leg_identity=leg_identity)
     if stride < 1:
         raise ValidationError(f"--stride: expected an integer >= 1, found {stride}")
     clip = VideoFile(video, stride=stride, start_s=start, stop_s=stop)
@@ -133,7 +142,7 @@ def label(
         warnings.simplefilter("always")
         chain, notes = build_chain(chosen, allow_random_weights=allow_random_weights)
     notes["messages"] += [f"warning: {text}" for text in _unique(building)]
-    console.print(f"chain: {chain!r}", highlight=False)
+    console.print(f"chain: {chain!r}; leg identity: {chain.leg_identity.method}", highlight=False)
     _report_video(clip)
     for note in notes["messages"]:
         console.print(f"[yellow]{note}[/]", highlight=False)
@@ -188,8 +197,16 @@ def label(
 
 
 # ---------------------------------------------------------------------------------------------- config
-def build_config(preset: str, config: Path | None, named: dict[str, str | None], sets: list[str]) -> LabellingConfig:
-    """The chain's config: a preset or a TOML file, then stage names, then ``--set`` parameters."""
+def build_config(
+    preset: str,
+    config: Path | None,
+    named: dict[str, str | None],
+    sets: list[str],
+    *,
+    leg_identity: str | None = None,
+) -> LabellingConfig:
+    """The chain's config: a preset or a TOML file, then stage names, ``--set`` parameters and
+    ``--leg-identity``."""
     if config is not None:
         base = LabellingConfig.from_toml(config).model_dump()
     elif preset in PRESETS:
@@ -212,6 +229,10 @@ def build_config(preset: str, config: Path | None, named: dict[str, str | None],
         base[role] = {**base[role], "params": {**base[role]["params"], key: value}}
     if base.get("filter") is None:
         base["filter"] = False
+    if leg_identity is not None:
+        if leg_identity not in ("continuity", "model"):
+            raise ValidationError(f"--leg-identity {leg_identity!r}: expected continuity or model")
+        base["leg_identity"] = leg_identity
     try:
         return LabellingConfig.model_validate(base)
     except PydanticValidationError as error:
@@ -269,7 +290,7 @@ def build_chain(config: LabellingConfig, *, allow_random_weights: bool, registry
             + " — get them, or pass --allow-random-weights to run stand-ins (labels marked meaningless), or use "
             "--preset default (offline)"
         )
-    return LabellingChain(batch_size=config.batch_size, **stages), notes
+    return LabellingChain(batch_size=config.batch_size, leg_identity=config.leg_identity, **stages), notes
 
 
 def _spec(registry: Any, kind: Any, role: str, name: str) -> Any:

@@ -4,12 +4,16 @@ One chain, whatever models fill it (built-in or third-party, chosen by registry 
 instances)::
 
     frames ─Detector─▶ Detections per frame ─SubjectTracker─▶ BoxTrack (the subject)
-       ├─Pose2D (batched crops)─▶ Keypoints2D ─┬─Lifter (remapped by joint name)─▶ Keypoints3D
+       ├─Pose2D (batched crops)─▶ Keypoints2D ─leg identity─┬─Lifter (remapped by joint name)─▶ Keypoints3D
        │                                        └──────────────┐
        └─MonocularPose3D (frames [+ 2D keypoints])─▶ Keypoints3D
     keypoints ─AngleExtractor─▶ JointAngles (video clock) ─Filter─▶ labels ─▶ resampled onto the IMU clock
 
 A chain without a lifter or monocular-3D model feeds the 2D keypoints to a 2D angle extractor.
+The 2D keypoints' left/right leg labels are checked for temporal continuity and exchanged in the
+frames where the model swapped the legs (:mod:`hipkin_core.leg_identity`; ``leg_identity="model"``
+keeps the model's labels); every exchange is in the provenance (``leg_identity``) and raised as a
+:class:`LegSwapWarning`. It runs on the model's keypoints as cached, not inside the cache.
 Every link is checked when the chain is built (kinds, layouts, the joints each stage needs, by name),
 so a chain that cannot work is refused before a frame is decoded. The video is read twice — once for
 detection and tracking, once for pose — so no more than one batch of frames is held in memory.
@@ -46,6 +50,7 @@ from hipkin_core.containers import (
 )
 from hipkin_core.errors import LayoutMismatchError, ValidationError
 from hipkin_core.label_cache import LabelCache, digest
+from hipkin_core.leg_identity import LegIdentityConfig, LegIdentityMethod, LegIdentityReport, correct_leg_identity
 from hipkin_core.remap import to_layout
 from hipkin_core.resample import align_labels
 from hipkin_core.stages import (
@@ -107,7 +112,8 @@ class LabellingConfig(BaseModel):
         params = { window_s = 0.2 }
 
     Give ``lifter`` (after ``pose2d``) or ``pose3d`` (frames straight to 3D), or neither for 2D angles.
-    ``filter = false`` leaves the angles unfiltered.
+    ``filter = false`` leaves the angles unfiltered. ``leg_identity = "continuity"`` (default) corrects
+    the 2D model's left/right leg swaps by temporal continuity; ``"model"`` keeps its labels.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -120,6 +126,7 @@ class LabellingConfig(BaseModel):
     angles: StageChoice = StageChoice(name="sagittal")
     filter: StageChoice | None = StageChoice(name="savgol")
     batch_size: PositiveInt = 16
+    leg_identity: LegIdentityMethod = "continuity"
 
     @field_validator("detector", "tracker", "pose2d", "lifter", "pose3d", "angles", mode="before")
     @classmethod
@@ -204,6 +211,10 @@ class IdentitySwitchWarning(UserWarning):
     """The tracker suspects the subject's track jumps to another person somewhere in the video."""
 
 
+class LegSwapWarning(UserWarning):
+    """The 2D keypoints' left/right leg labels were exchanged in some frames (leg identity by continuity)."""
+
+
 class SubjectAmbiguityWarning(UserWarning):
     """Another person ranked almost as high as the chosen subject: the labels may be of the wrong person."""
 
@@ -213,7 +224,8 @@ class VideoLabels:
     """What a labelling run produced, on the video clock, and how.
 
     ``detections``: every frame's person detections (what the tracker chose from), for overlays and
-    re-tracking with other settings without running the detector again."""
+    re-tracking with other settings without running the detector again. ``keypoints2d`` are after
+    the leg-identity correction, whose exchanges ``leg_identity`` lists."""
 
     angles: JointAngles
     unfiltered: JointAngles
@@ -222,6 +234,7 @@ class VideoLabels:
     keypoints3d: Keypoints3D | None
     provenance: dict[str, Any] = field(default_factory=dict)
     detections: tuple[Detections, ...] = ()
+    leg_identity: LegIdentityReport | None = None
 
     @property
     def track_report(self) -> TrackReport:
@@ -266,6 +279,7 @@ class LabellingChain:
         filter: Filter | ChainStage | None = None,
         batch_size: int = 16,  # noqa: A002
         registry: Any = None,
+        leg_identity: LegIdentityMethod | LegIdentityConfig = "continuity",
     ) -> None:
         given = {
             "detector": detector,
@@ -290,6 +304,12 @@ class LabellingChain:
         if batch_size < 1:
             raise ValidationError(f"LabellingChain.batch_size: expected a positive integer, found {batch_size!r}")
         self.batch_size = int(batch_size)
+        try:
+            self.leg_identity = (
+                leg_identity if isinstance(leg_identity, LegIdentityConfig) else LegIdentityConfig(method=leg_identity)
+            )
+        except PydanticValidationError as error:
+            raise ValidationError(f"LabellingChain.leg_identity: {_pydantic_message(error)}") from None
         self._check()
 
     # ------------------------------------------------------------------ building
@@ -309,7 +329,7 @@ class LabellingChain:
             stages[role] = ChainStage(
                 role, spec.create(**choice.params), spec.name, spec.plugin, spec.distribution, spec.version
             )
-        return cls(batch_size=config.batch_size, **stages)
+        return cls(batch_size=config.batch_size, leg_identity=config.leg_identity, **stages)
 
     @classmethod
     def from_toml(cls, path: str | Path, registry: Any = None) -> LabellingChain:
@@ -378,6 +398,9 @@ class LabellingChain:
         finally:
             if cache is not None:
                 cache.flush()
+        legs = None
+        if keypoints2d is not None:
+            keypoints2d, legs = self._leg_identity(video, keypoints2d)
         keypoints3d = None
         if "lifter" in self.stages:
             keypoints3d = self._lift(keypoints2d)
@@ -422,12 +445,34 @@ class LabellingChain:
             "tracking": tracking,
             "stages": self.describe(),
         }
+        if legs is not None:
+            provenance["leg_identity"] = legs.record()
         if cache is not None:
             provenance["cache"] = {"folder": str(cache.folder), "segments": cache.summary()}
         rotation = getattr(video, "rotation", None)
         if isinstance(rotation, int):
             provenance["video"]["rotation_deg"] = rotation  # type: ignore[index]
-        return VideoLabels(angles, unfiltered, track, keypoints2d, keypoints3d, provenance, tuple(detections))
+        return VideoLabels(angles, unfiltered, track, keypoints2d, keypoints3d, provenance, tuple(detections), legs)
+
+    def _leg_identity(self, video: Video, keypoints: Keypoints2D) -> tuple[Keypoints2D, LegIdentityReport]:
+        """The keypoints with the model's leg swaps undone (``self.leg_identity``), each exchange warned."""
+        layout = keypoints.layout
+        if self.leg_identity.method == "continuity" and not all(
+            layout.has(f"{side}_{joint}") for side in ("left", "right") for joint in ("knee", "ankle")
+        ):
+            reason = f"layout {layout.name!r} has no left/right knees and ankles"
+            return keypoints, LegIdentityReport("model", {"skipped": reason})
+        corrected, report = correct_leg_identity(keypoints, self.leg_identity)
+        if report.swapped:
+            runs = ", ".join(f"{run.start_s:.3f}–{run.stop_s:.3f} s" for run in report.swapped[:5])
+            more = f" and {len(report.swapped) - 5} more" if len(report.swapped) > 5 else ""
+            warnings.warn(
+                f"{video.source}: the 2D model's left/right legs were exchanged by continuity in "
+                f"{report.frames_swapped} frames ({runs}{more}; see provenance leg_identity)",
+                LegSwapWarning,
+                stacklevel=3,
+            )
+        return corrected, report
 
     def _detect(
         self, video: Video, report: Progress, total: int | None, cache: LabelCache | None = None
@@ -620,6 +665,7 @@ def _version() -> str:
 __all__ = [
     "ChainStage",
     "IdentitySwitchWarning",
+    "LegSwapWarning",
     "SubjectAmbiguityWarning",
     "LabellingChain",
     "LabellingConfig",
