@@ -215,3 +215,37 @@ def test_batches_do_not_change_the_result(walk):
     many = chain(pose2d=ColourDotPose(), lifter=DepthLifter())
     many.batch_size = 64
     np.testing.assert_array_equal(one.run(video).angles.values, many.run(video).angles.values)
+
+
+class LegSwappingPose(ColourDotPose):
+    """The toy 2D pose with its left and right legs exchanged in frames 30–35 (as side-view models do)."""
+
+    def estimate_video(self, video, track, *, batch_size=16):
+        from hipkin_core.leg_identity import swap_legs
+
+        keypoints = super().estimate_video(video, track, batch_size=batch_size)
+        mask = np.zeros(len(keypoints), dtype=bool)
+        mask[30:36] = True
+        return swap_legs(keypoints, mask)
+
+
+def test_leg_swaps_of_the_2d_model_are_undone_in_the_chain_and_reported(walk):
+    from hipkin_core.labelling import LegSwapWarning
+
+    video, truth, _ = walk
+    angles = get_registry().get("angles", "sagittal-2d")
+    with pytest.warns(LegSwapWarning, match=r"exchanged by continuity in 6 frames \(1\.000–1\.167 s"):
+        fixed = chain(pose2d=LegSwappingPose(), angles=angles).run(video)
+    kept = chain(pose2d=LegSwappingPose(), angles=angles, leg_identity="model").run(video)
+    assert fixed.provenance["leg_identity"]["swaps"] == [
+        {"start_frame": 30, "stop_frame": 35, "start_s": 1.0, "stop_s": pytest.approx(35 / 30)}
+    ]
+    assert kept.provenance["leg_identity"] == {
+        "method": "model", "params": {}, "joints_exchanged": kept.provenance["leg_identity"]["joints_exchanged"],
+        "frames_swapped": 0, "swaps": [],
+    }  # fmt: skip
+    assert fixed.leg_identity is not None and fixed.leg_identity.frames_swapped == 6
+    assert rmse(fixed.angles.values, truth).max() < 2.0
+    assert rmse(kept.angles.values, truth).max() > 2.0 * rmse(fixed.angles.values, truth).max()
+    with pytest.raises(ValidationError, match="LabellingChain.leg_identity"):
+        chain(pose2d=ColourDotPose(), angles=angles, leg_identity="nearest")
