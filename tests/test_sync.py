@@ -134,6 +134,31 @@ def test_result_round_trips_through_json(validation) -> None:
     assert {"offset_s", "drift_ppm", "confidence", "confident", "reasons", "windows"} <= set(record)
 
 
+def test_sync_labels_takes_a_labelling_run_and_its_offset_feeds_labels_to_session(validation) -> None:
+    """What ``hipkin label --imu`` does without ``--offset``: VideoLabels (2D side view, its own confidence
+    applied) on a camera clock that starts 100 s after the IMU's zero, then labels_to_session."""
+    from hipkin_core.containers import BoxTrack
+    from hipkin_core.label_sessions import labels_to_session
+    from hipkin_core.labelling import VideoLabels
+    from hipkin_plugins.sensors.simulator.cameras import camera_for_view, error_model_for_view, simulate_keypoints2d
+
+    session, _ = validation
+    source = get_registry().get("sensor", "simulated", protocol="validation", seed=0)
+    camera = camera_for_view("left-side", source.trial.subject.height_m)
+    points = simulate_keypoints2d(source.trial.motion, camera, error_model_for_view("left-side"), fps=30.0, rng=3)
+    points = points.replace(times=points.times + 100.0 - 6.25)  # true offset: -93.75 s
+    raw = get_registry().get("angles", "sagittal-2d").extract(points)
+    low, high = np.nanmin(points.xy, axis=1), np.nanmax(points.xy, axis=1)
+    track = BoxTrack(np.hstack([low, high]), np.full(len(points), 0.9), points.times, points.image_size)
+    run = VideoLabels(get_registry().get("filter", "savgol").apply(raw), raw, track, points, None, {})
+    result = sync_labels(run, session, config=SyncConfig(around_s=-90.0))
+    assert abs(result.offset_s + 93.75) <= ONE_IMU_SAMPLE_S
+    labelled = labels_to_session(run, session, offset_s=result.offset_s)
+    assert labelled.metadata.extra["vision_labels"]["offset_s"] == result.offset_s
+    with pytest.raises(SyncRefused, match=r"not confident \(peak correlation 0\.\d+ < 0\.3"):
+        sync_labels(run, session)  # searched around 0 ± 10 s, where the video is not: refused, not a wrong offset
+
+
 def test_low_confidence_video_samples_are_dropped(validation) -> None:
     session, angles = validation
     video = _video(angles, 1.0, 0.0, 10.0, 175.0)
