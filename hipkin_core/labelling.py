@@ -28,7 +28,7 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -212,7 +212,8 @@ class IdentitySwitchWarning(UserWarning):
 
 
 class LegSwapWarning(UserWarning):
-    """The 2D keypoints' left/right leg labels were exchanged in some frames (leg identity by continuity)."""
+    """The 2D keypoints' left/right leg labels were exchanged in some frames (leg identity by continuity),
+    or both labels lay on one leg (merged legs, reported, not corrected)."""
 
 
 class SubjectAmbiguityWarning(UserWarning):
@@ -464,11 +465,12 @@ class LabellingChain:
             return keypoints, LegIdentityReport("model", {"skipped": reason})
         corrected, report = correct_leg_identity(keypoints, self.leg_identity)
         if report.swapped:
-            runs = ", ".join(f"{run.start_s:.3f}–{run.stop_s:.3f} s" for run in report.swapped[:5])
-            more = f" and {len(report.swapped) - 5} more" if len(report.swapped) > 5 else ""
+            what = f"the 2D model's left/right legs were exchanged by continuity in {report.frames_swapped} frames"
+            warnings.warn(f"{video.source}: {what} ({_spans(report.swapped)})", LegSwapWarning, stacklevel=3)
+        if report.merged:
+            what = f"the 2D model put both legs' labels on one leg in {report.frames_merged} frames"
             warnings.warn(
-                f"{video.source}: the 2D model's left/right legs were exchanged by continuity in "
-                f"{report.frames_swapped} frames ({runs}{more}; see provenance leg_identity)",
+                f"{video.source}: {what} ({_spans(report.merged)}; not corrected): their knee angles are unreliable",
                 LegSwapWarning,
                 stacklevel=3,
             )
@@ -628,6 +630,13 @@ class LabellingChain:
             poses,
         )
         return poses
+
+
+def _spans(runs: Sequence[Any], shown: int = 5) -> str:
+    """``"1.000–1.167 s, … and 3 more; see provenance leg_identity"`` for runs with start_s/stop_s."""
+    text = ", ".join(f"{run.start_s:.3f}–{run.stop_s:.3f} s" for run in runs[:shown])
+    more = f" and {len(runs) - shown} more" if len(runs) > shown else ""
+    return f"{text}{more}; see provenance leg_identity"
 
 
 def _expect(condition: bool, entry: ChainStage, expected: str, found: Any) -> None:

@@ -31,6 +31,15 @@ view the two hips are nearly coincident and say nothing about which leg is which
 
 Every exchange is reported, never silent: :class:`LegIdentityReport` lists the runs of exchanged
 frames with their times; the labelling chain puts it in the labels' provenance.
+
+What it cannot fix — **merged legs**: a model may put *both* labels on one leg (on the sample clip,
+YOLO11n-pose does so as the legs cross, every step: the stance leg's knee and ankle are drawn on or
+towards the swinging leg for a few frames, so both knee curves show the swing peak). No exchange undoes
+that. Frames whose legs' distal joints are all within ``merged`` leg lengths of each other — closer
+than the legs of a walker come (about 0.12 leg lengths at the closest on the simulator's side views)
+— are reported as ``merged`` runs, but the keypoints are left as they are: interpolating the one leg
+across them was tried on the sample clip and did not help (the pull starts frames before the legs
+coincide, and which leg to replace is not clear from the keypoints).
 """
 
 from __future__ import annotations
@@ -69,11 +78,16 @@ class LegIdentityConfig(BaseModel):
         description="legs closer than this (leg lengths; the largest left-right distance of their distal joints) "
         "overlap: such frames are left out of the cost and predicted across",
     )
+    merged: float = Field(
+        default=0.1,
+        ge=0,
+        description="legs closer than this (leg lengths) are reported as merged (both labels on one leg)",
+    )
 
 
 @dataclass(frozen=True)
 class LegSwapRun:
-    """Frames ``start_frame``..``stop_frame`` (inclusive) whose model left/right leg labels were exchanged."""
+    """Frames ``start_frame``..``stop_frame`` (inclusive): exchanged, or merged, in a :class:`LegIdentityReport`."""
 
     start_frame: int
     stop_frame: int
@@ -91,16 +105,22 @@ class LegSwapRun:
 
 @dataclass(frozen=True)
 class LegIdentityReport:
-    """What :func:`correct_leg_identity` did: the method, its parameters, the runs of exchanged frames."""
+    """What :func:`correct_leg_identity` did: the method, its parameters, the runs of exchanged frames,
+    and the runs of frames where the legs were merged (reported only: the keypoints are not changed)."""
 
     method: str
     params: dict[str, Any]
     swapped: tuple[LegSwapRun, ...] = ()
     joints: tuple[str, ...] = ()
+    merged: tuple[LegSwapRun, ...] = ()
 
     @property
     def frames_swapped(self) -> int:
         return sum(run.stop_frame - run.start_frame + 1 for run in self.swapped)
+
+    @property
+    def frames_merged(self) -> int:
+        return sum(run.stop_frame - run.start_frame + 1 for run in self.merged)
 
     def record(self) -> dict[str, Any]:
         return {
@@ -109,6 +129,8 @@ class LegIdentityReport:
             "joints_exchanged": list(self.joints),
             "frames_swapped": self.frames_swapped,
             "swaps": [run.record() for run in self.swapped],
+            "frames_merged": self.frames_merged,
+            "merged": [run.record() for run in self.merged],
         }
 
 
@@ -158,14 +180,19 @@ def correct_leg_identity(
     scale = _leg_length(keypoints)
     xy = keypoints.xy
     apart = np.linalg.norm(xy[:, [lo for lo, _ in distal]] - xy[:, [ri for _, ri in distal]], axis=-1)
-    with np.errstate(invalid="ignore"):
-        separation = np.max(np.where(np.isfinite(apart), apart, -np.inf), axis=1) / scale
+    known = np.isfinite(apart).any(axis=1)
+    separation = np.full(len(keypoints), np.nan)  # NaN (no joint pair known): neither overlapping nor merged
+    separation[known] = np.nanmax(apart[known], axis=1) / scale
     informative = ~(separation < config.overlap)  # unknown separation (no joints): the prior decides there
     swap = np.zeros(len(keypoints), dtype=bool)
     index = np.flatnonzero(informative)
     swap[index] = _viterbi(xy[index], keypoints.times[index], distal, config, scale)
     swap = _fill_overlaps(swap, informative)
-    return swap_legs(keypoints, swap), LegIdentityReport("continuity", params, _runs(swap, keypoints.times), names)
+    corrected = swap_legs(keypoints, swap)
+    with np.errstate(invalid="ignore"):
+        merged = separation < config.merged
+    runs = _runs(merged, keypoints.times)
+    return corrected, LegIdentityReport("continuity", params, _runs(swap, keypoints.times), names, runs)
 
 
 def _leg_length(keypoints: Keypoints2D) -> float:

@@ -240,10 +240,8 @@ def test_leg_swaps_of_the_2d_model_are_undone_in_the_chain_and_reported(walk):
     assert fixed.provenance["leg_identity"]["swaps"] == [
         {"start_frame": 30, "stop_frame": 35, "start_s": 1.0, "stop_s": pytest.approx(35 / 30)}
     ]
-    assert kept.provenance["leg_identity"] == {
-        "method": "model", "params": {}, "joints_exchanged": kept.provenance["leg_identity"]["joints_exchanged"],
-        "frames_swapped": 0, "swaps": [],
-    }  # fmt: skip
+    kept_record = kept.provenance["leg_identity"]
+    assert (kept_record["method"], kept_record["frames_swapped"], kept_record["swaps"]) == ("model", 0, [])
     assert fixed.leg_identity is not None and fixed.leg_identity.frames_swapped == 6
     assert rmse(fixed.angles.values, truth).max() < 2.0
     assert rmse(kept.angles.values, truth).max() > 2.0 * rmse(fixed.angles.values, truth).max()

@@ -169,3 +169,16 @@ def test_labelling_config_option_defaults_to_continuity_and_checks_its_value():
     assert LabellingConfig(detector="yolov8", pose2d="yolo-pose", leg_identity="model").leg_identity == "model"
     with pytest.raises(Exception, match="leg_identity"):
         LabellingConfig(detector="yolov8", pose2d="yolo-pose", leg_identity="nearest")
+
+
+def test_merged_legs_are_reported_not_changed_and_not_seen_on_walking_legs(trial):
+    ideal, noisy = _views(trial, "left-side", swap_rate_hz=0.0)
+    assert correct_leg_identity(ideal)[1].merged == ()  # a walker's legs never come that close
+    values = ideal.values.copy()
+    for joint in ("knee", "ankle"):  # both labels on the right leg in frames 200-202
+        values[200:203, COCO17.index(f"left_{joint}")] = values[200:203, COCO17.index(f"right_{joint}")]
+    merged = Keypoints2D(values, ideal.layout, fps=ideal.fps, image_size=ideal.image_size, times=ideal.times)
+    fixed, report = correct_leg_identity(merged)
+    assert [(run.start_frame, run.stop_frame) for run in report.merged] == [(200, 202)]
+    assert report.record()["frames_merged"] == 3
+    np.testing.assert_array_equal(fixed.values[200:203], merged.values[200:203])
