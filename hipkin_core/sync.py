@@ -117,7 +117,7 @@ class SyncResult(BaseModel):
     offset_s: float = Field(description="video → IMU clock offset at reference_time_s")
     drift_ppm: float | None = Field(description="IMU clock rate − video clock rate, ppm; None: too few windows")
     drift_se_ppm: float | None = Field(description="standard error of drift_ppm from the window scatter")
-    reference_time_s: float = Field(description="video time at which offset_s holds (the overlap's middle)")
+    reference_time_s: float = Field(description="video time at which offset_s holds (the video's middle)")
     confident: bool
     reasons: tuple[str, ...] = Field(description="why not confident (empty when confident)")
     confidence: float = Field(description="peak_correlation × (1 − second_peak_ratio), in [0, 1]")
@@ -430,6 +430,16 @@ def _check_motion(
             )
 
 
+def _crop(signal: np.ndarray, mask: np.ndarray, start: int, stop: int) -> tuple[np.ndarray, np.ndarray]:
+    """``signal[start:stop]`` and its mask, zero / False where the range runs past either end."""
+    out, inside = np.zeros(stop - start), np.zeros(stop - start, dtype=bool)
+    first, last = max(start, 0), min(stop, len(signal))
+    if last > first:
+        out[first - start : last - start] = signal[first:last]
+        inside[first - start : last - start] = mask[first:last]
+    return out, inside
+
+
 class _Fit(NamedTuple):
     windows: list[SyncWindow]
     drift_ppm: float | None
@@ -459,16 +469,19 @@ def _windows(
     windows: list[SyncWindow] = []
     starts = range(0, max(length - size, 0) + 1, max(size // 2, 1)) if length >= size else range(0)
     for start in starts:
-        part = slice(start, start + size)
+        low, high = start + int(lags[0]), start + size + int(lags[-1])  # the IMU samples this window can meet
         curves = []
         for side in sides:
-            v, vm = np.zeros(length), np.zeros(length, dtype=bool)
-            v[part], vm[part] = video[side][0][part], video[side][1][part]
-            r, count = _normalised_xcorr(v, vm, gyro[side][0], gyro[side][1], lags)
+            g, gm = _crop(gyro[side][0], gyro[side][1], low, high)
+            r, count = _normalised_xcorr(
+                video[side][0][start : start + size], video[side][1][start : start + size], g, gm, lags - lags[0]
+            )
             curves.append(np.where(count >= 0.8 * size, r, np.nan))
-        curve = np.nanmean(np.vstack(curves), axis=0) if np.isfinite(np.vstack(curves)).any() else None
-        if curve is None or not np.isfinite(curve).any():
+        stacked = np.vstack(curves)
+        complete = np.isfinite(stacked).all(axis=0)
+        if not complete.any():
             continue
+        curve = np.where(complete, np.nan_to_num(stacked).mean(axis=0), np.nan)
         curve = np.nan_to_num(curve, nan=-1.0)
         best = int(np.argmax(curve))
         shift, peak = _parabolic(curve, best)

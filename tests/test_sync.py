@@ -62,6 +62,18 @@ def test_offsets_within_ten_seconds_are_recovered_to_one_imu_sample(validation, 
     assert abs(float(delayed.to_imu_time(middle)) - (middle + offset)) <= 0.01
 
 
+def test_one_side_alone_and_the_pelvis_relative_rate_also_sync(validation) -> None:
+    session, angles = validation
+    video = _video(angles, -6.0, 0.0, 30.0, 150.0)
+    left_only = video.replace(values=np.where(np.array(video.columns) == "right_hip_flexion", np.nan, video.values))
+    alone = estimate_sync(left_only, session)
+    assert alone.confident and set(alone.side_offsets_s) == {"left"}
+    relative = estimate_sync(video, session, config=SyncConfig(signal="thigh-pelvis"))
+    assert relative.signal == "thigh-pelvis"
+    for result in (alone, relative):
+        assert abs(float(result.to_imu_time(90.0)) - 84.0) <= ONE_IMU_SAMPLE_S
+
+
 def test_100_ppm_drift_over_three_minutes(validation) -> None:
     session, angles = validation
     still = estimate_sync(_video(angles, 1.5, 0.0, 5.0, 185.0), session)
