@@ -53,14 +53,18 @@ OPTIONAL_ROLES = ("pose2d", "lifter", "pose3d", "filter")
 
 #: The library's offline default, chosen by measurement on the sample clip (docs/label.md): the
 #: shipped YOLO11n-pose weights detect and estimate 2D keypoints; sagittal-2d angles on a side view
-#: (the sim lifter + paper-3d gave knee peaks of about 15 deg there, not walking-like).
+#: (the sim lifter + paper-3d gave knee peaks of about 15 deg there, not walking-like); the 2D
+#: model's leg swaps undone by continuity; Savitzky-Golay over 0.3 s, order 4: -3 dB at about 6 Hz
+#: (9 samples at 30 fps), the usual cutoff for gait kinematics (the butterworth stage's default too),
+#: where the filter's own default 0.2 s (7 samples at 30 fps, -3 dB at about 8.4 Hz) hardly smooths.
 DEFAULT_PRESET: dict[str, Any] = {
     "detector": {"name": "yolov8", "params": {"weights": "yolo11n-pose"}},
     "tracker": {"name": "iou", "params": {"select": "moving"}},
     "pose2d": {"name": "yolo-pose", "params": {"weights": "yolo11n-pose"}},
     "angles": "sagittal-2d",
-    "filter": "savgol",
+    "filter": {"name": "savgol", "params": {"window_s": 0.3}},
     "batch_size": 8,
+    "leg_identity": "continuity",
 }
 #: The paper's chain: YOLOv8 → ViTPose-B → VideoPose3D (COCO input) → paper-3d → Savitzky-Golay over
 #: 50 frames, order 4. The savgol plugin rounds an even window up to the next odd one with a warning

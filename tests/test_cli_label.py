@@ -188,6 +188,7 @@ def test_a_toml_config_and_set_parameters(walk, tmp_path, capsys):
         (["--lifter", "toy-depth", "--pose3d", "toy-depth"], "give either lifter"),
         (["--set", "detector.no_such_param=1"], "no_such_param"),
         (["--stride", "0"], "--stride: expected an integer >= 1"),
+        (["--leg-identity", "nearest"], "--leg-identity 'nearest': expected continuity or model"),
     ],
 )
 def test_bad_stage_choices_are_one_line_errors(walk, tmp_path, capsys, extra, message):
@@ -195,6 +196,20 @@ def test_bad_stage_choices_are_one_line_errors(walk, tmp_path, capsys, extra, me
     code, text = run([video, "--out", tmp_path / "labels", *TOYS, *extra], capsys)
     assert code == 1 and message in text, text
     assert "Traceback" not in text and not (tmp_path / "labels").exists()
+
+
+def test_leg_identity_comes_from_the_preset_or_the_flag_and_is_in_the_provenance(walk, tmp_path, capsys):
+    from hipkin_core.cli_label import build_config
+
+    assert build_config("default", None, {}, []).leg_identity == "continuity"
+    assert build_config("paper", None, {}, []).leg_identity == "model"  # the paper has no such step
+    assert build_config("paper", None, {}, [], leg_identity="continuity").leg_identity == "continuity"
+    video, _ = walk
+    out = tmp_path / "labels"
+    code, text = run([video, "--out", out, *TOYS, "--leg-identity", "model", "--no-overlay"], capsys)
+    assert code == 0, text
+    assert "leg identity: model" in text
+    assert json.loads((out / "provenance.json").read_text())["leg_identity"]["method"] == "model"
 
 
 def test_a_missing_or_unreadable_video_is_refused(tmp_path, capsys):
