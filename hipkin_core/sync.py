@@ -197,8 +197,19 @@ def _conditioned(rate_signal: np.ndarray, mask: np.ndarray, rate: float, band: t
     return filtered / rms if rms > 0 else filtered
 
 
-def _rms(signal: np.ndarray, mask: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(signal[mask] ** 2))) if mask.any() else 0.0
+MOTION_BLOCK_S = 10.0
+"""Motion is judged per block of this many seconds: a long, mostly still recording with a walk in it moves."""
+
+
+def _rms(signal: np.ndarray, mask: np.ndarray, rate: float) -> float:
+    """The largest RMS of ``signal`` over the masked samples of any :data:`MOTION_BLOCK_S` block."""
+    size = max(int(MOTION_BLOCK_S * rate), 1)
+    best = 0.0
+    for start in range(0, len(signal), size):
+        inside = mask[start : start + size]
+        if inside.sum() >= size // 2:
+            best = max(best, float(np.sqrt(np.mean(signal[start : start + size][inside] ** 2))))
+    return best
 
 
 def video_rates(
@@ -218,7 +229,7 @@ def video_rates(
             continue
         derivative = np.gradient(values, 1.0 / rate)
         raw = np.where(mask, _bandpass(np.where(mask, derivative, 0.0), rate, band), 0.0)
-        out[side] = (_conditioned(derivative, mask, rate, band), mask, _rms(raw, mask))
+        out[side] = (_conditioned(derivative, mask, rate, band), mask, _rms(raw, mask, rate))
     return start, out
 
 
@@ -237,7 +248,7 @@ def imu_rates(
             continue
         values, mask = _on_grid(imu.times, np.degrees(imu.channel(channel)) - pelvis, grid, max_gap_s=2.5 * step)
         raw = np.where(mask, _bandpass(np.where(mask, values, 0.0), rate, band), 0.0)
-        out[side] = (_conditioned(values, mask, rate, band), mask, _rms(raw, mask))
+        out[side] = (_conditioned(values, mask, rate, band), mask, _rms(raw, mask, rate))
     return start, out
 
 
@@ -424,9 +435,9 @@ def _check_motion(
         moving = max(signals[s][2] for s in sides)
         if moving < config.min_motion_deg_s:
             raise SyncRefused(
-                f"sync: the {what} has an RMS of {moving:.1f} deg/s in the gait band {config.band_hz[0]:g}–"
-                f"{config.band_hz[1]:g} Hz, under {config.min_motion_deg_s:g} deg/s: the subject is standing "
-                "still, there is nothing to correlate"
+                f"sync: the {what} stays under {config.min_motion_deg_s:g} deg/s RMS (at most {moving:.1f}) in "
+                f"every {MOTION_BLOCK_S:g} s in the gait band {config.band_hz[0]:g}–{config.band_hz[1]:g} Hz: "
+                "the subject is standing still, there is nothing to correlate"
             )
 
 
