@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Annotated, Any, Optional
 
 import numpy as np
+import pydantic
 import typer
 
 from hipkin_core.containers import JointAngles
@@ -74,6 +75,10 @@ def read_labels_csv(path: Path) -> tuple[JointAngles, np.ndarray | None]:
 def read_video_labels(path: Path) -> tuple[JointAngles, np.ndarray | None]:
     """Angles (and confidences, where the file has them) from a labels.csv, a ``.mot``/``.sto`` or a session."""
     path = Path(path)
+    if not path.exists() and not path.with_suffix(".csv").exists():
+        raise ValidationError(
+            f"VIDEO_LABELS {path}: not found; expected a labels.csv from hipkin label, a .mot or a labelled session"
+        )
     suffix = path.suffix.lower()
     if suffix in (".mot", ".sto"):
         from hipkin_core.sessions.opensim import read_mot
@@ -116,7 +121,13 @@ def sync_command(
 
     if json_out is not None:
         check_output_file(json_out, force=force, option="--json")
-    config = SyncConfig(max_offset_s=max_offset, around_s=around, imu_delay_s=imu_delay)
+    try:
+        config = SyncConfig(max_offset_s=max_offset, around_s=around, imu_delay_s=imu_delay)
+    except pydantic.ValidationError as error:
+        first = error.errors()[0]
+        option = {"max_offset_s": "--max-offset", "around_s": "--around", "imu_delay_s": "--imu-delay"}
+        name = option.get(str(first["loc"][0]), str(first["loc"][0]))
+        raise ValidationError(f"{name} {first['input']!r}: {first['msg']}") from None
     angles, confidence = read_video_labels(video_labels)
     imu = read_session(imu_session)
     result = estimate_sync(angles, imu, config=config, label_confidence=confidence)

@@ -238,3 +238,7 @@ def test_cli_sync_exits_1_with_the_reason_when_not_confident(constant, tmp_path:
     bad.write_text("time_s,left_hip_flexion\n0.0,1.0\n0.1,abc\n", encoding="utf-8")
     assert _hipkin("sync", str(bad), str(imu)) == 1
     assert "line 3, column 'left_hip_flexion': 'abc' is not a number" in capsys.readouterr().err
+    assert _hipkin("sync", str(tmp_path / "missing.csv"), str(imu)) == 1
+    assert "missing.csv: not found; expected a labels.csv" in capsys.readouterr().err
+    assert _hipkin("sync", str(labels), str(imu), "--max-offset", "-1") == 1
+    assert "--max-offset -1.0: Input should be greater than 0" in capsys.readouterr().err
