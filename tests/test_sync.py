@@ -113,6 +113,16 @@ def test_constant_speed_strides_are_too_alike_and_refused(constant) -> None:
         sync_labels(_video(angles, 2.0, 0.0, 3.0, 38.0), session)
 
 
+def test_a_video_with_left_and_right_swapped_is_refused(validation) -> None:
+    """Each video hip then meets the other thigh: half a stride either way fits equally well."""
+    session, angles = validation
+    video = _video(angles, 2.0, 0.0, 12.0, 175.0)
+    swapped = video.replace(values=video.values[:, [1, 0, 3, 2]])
+    result = estimate_sync(swapped, session)
+    assert not result.confident and any("periodic ambiguity" in reason for reason in result.reasons)
+    assert 0.4 < abs(result.offset_s - 2.0) < 0.7  # half a stride off: why it must be refused
+
+
 def test_a_video_of_someone_else_standing_is_not_confident(validation) -> None:
     session, _ = validation
     _, standing = _walk("0:30", seed=1)
