@@ -6,13 +6,19 @@ so that file stays fast.
 
 The walking criteria of issue 13 (knee peaks of 40–75 deg per stride, left/right alternation near
 half a cycle apart, no frame-to-frame jump over 15 deg after filtering) are asserted as they are. The
-offline default (yolov8 + yolo-pose with the shipped YOLO11n-pose weights → sagittal-2d → savgol) does
-not meet them yet — measured on this clip (see docs/label.md): knee peaks 39.3–77.1 deg, both knees
-peaking at the same times every ~0.58 s (once per step, not per stride: left/right swaps of the 2D
-model or stance flexion — not settled, see docs/label.md), and jumps of up to 24 deg. Those three
-tests are strict expected failures with the measured numbers, so a chain that fixes them turns
-them into failures to be un-marked. The
-alternative offline chain (the shipped sim lifter → paper-3d) is worse here: knee peaks of ~15 deg.
+offline default (yolov8 + yolo-pose with the shipped YOLO11n-pose weights → leg identity by
+continuity → sagittal-2d → savgol over 0.3 s) does not meet them yet — measured on this clip (see
+docs/label.md, "How good is the offline default?"): knee peaks 36.7–71.7 deg (36.7 at 1.7 s, as the
+walker comes out from behind a tree; 39.5 at 5.3 s), both knees peaking at the same times every
+~0.57 s (once per step, not per stride), and jumps of up to 16.5 deg. The cause of the shared peaks
+is not left/right swaps (the continuity correction finds 4 swapped frames, 3 of them behind the tree,
+and changes the numbers by < 0.5 deg): the keypoints show each label's ankle alternating stance and
+swing correctly, but as the legs cross, every step, YOLO11n-pose draws the stance leg's knee and
+ankle on or towards the swinging leg for a few frames, so both knee curves take the swing peak
+(reported as ``merged`` runs in the provenance, not corrected). Those three tests are strict
+expected failures with the measured numbers, so a chain that fixes them turns them into failures to
+be un-marked. The alternative offline chain (the shipped sim lifter → paper-3d) is worse here: knee
+peaks of ~15 deg.
 """
 
 from __future__ import annotations
@@ -81,6 +87,8 @@ def test_the_default_chain_runs_offline_and_writes_every_output(labelled):
     assert stages == {"detector": "yolov8", "tracker": "iou", "pose2d": "yolo-pose", "angles": "sagittal-2d",
                       "filter": "savgol"}  # fmt: skip
     assert provenance["meaningful"] is True and provenance["substituted"] == []
+    assert provenance["leg_identity"]["method"] == "continuity"
+    assert {s["role"]: s["params"] for s in provenance["stages"]}["filter"]["window_s"] == 0.3
     assert all(len(w["sha256"]) == 64 for w in provenance["weights"])
     assert len(rows) == 230 and sum(r["subject"] == "detected" for r in rows) >= 150
     assert cv2.VideoCapture(str(out / "overlay.mp4")).get(cv2.CAP_PROP_FRAME_COUNT) == 230
@@ -89,7 +97,7 @@ def test_the_default_chain_runs_offline_and_writes_every_output(labelled):
         assert len(stride_peaks(times, values)[0]) >= 4, f"the {side} knee shows no strides"
 
 
-@pytest.mark.xfail(strict=True, reason=f"knee peaks 39.3–77.1 deg, {MEASURED}")
+@pytest.mark.xfail(strict=True, reason=f"knee peaks 36.7–71.7 deg, {MEASURED}")
 def test_knee_peaks_are_40_to_75_degrees_per_stride(labelled):
     _, rows = labelled
     for side in ("left", "right"):
@@ -97,7 +105,9 @@ def test_knee_peaks_are_40_to_75_degrees_per_stride(labelled):
         assert ((peaks >= 40) & (peaks <= 75)).all(), f"{side} knee peaks {np.round(peaks, 1)}"
 
 
-@pytest.mark.xfail(strict=True, reason=f"both knees peak at the same times every ~0.58 s, {MEASURED}")
+@pytest.mark.xfail(
+    strict=True, reason=f"both knees peak at the same times every ~0.57 s (merged legs as they cross), {MEASURED}"
+)
 def test_left_and_right_knees_alternate_half_a_cycle_apart(labelled):
     _, rows = labelled
     left, _ = stride_peaks(*knee(rows, "left"))
@@ -108,7 +118,7 @@ def test_left_and_right_knees_alternate_half_a_cycle_apart(labelled):
     assert (np.abs(phases - 0.5) <= 0.15).all(), f"left peaks at phases {np.round(phases, 2)} of the right's cycle"
 
 
-@pytest.mark.xfail(strict=True, reason=f"jumps of up to 24 deg between frames, {MEASURED}")
+@pytest.mark.xfail(strict=True, reason=f"jumps of up to 16.5 deg between frames, {MEASURED}")
 def test_no_frame_to_frame_jump_over_15_degrees(labelled):
     _, rows = labelled
     for side in ("left", "right"):
