@@ -36,10 +36,11 @@ What it cannot fix — **merged legs**: a model may put *both* labels on one leg
 YOLO11n-pose does so as the legs cross, every step: the stance leg's knee and ankle are drawn on or
 towards the swinging leg for a few frames, so both knee curves show the swing peak). No exchange undoes
 that. Frames whose legs' distal joints are all within ``merged`` leg lengths of each other — closer
-than the legs of a walker come (about 0.12 leg lengths at the closest on the simulator's side views)
-— are reported as ``merged`` runs, but the keypoints are left as they are: interpolating the one leg
-across them was tried on the sample clip and did not help (the pull starts frames before the legs
-coincide, and which leg to replace is not clear from the keypoints).
+than the legs of a walker come (0.115 leg lengths at the closest on the simulator's exact side
+views; its noisy keypoints get there in about 0.5 % of frames) — are reported as ``merged`` runs,
+but the keypoints are left as they are: interpolating the one leg across them was tried on the
+sample clip and did not help (the pull starts frames before the legs coincide, and which leg to
+replace is not clear from the keypoints).
 """
 
 from __future__ import annotations
