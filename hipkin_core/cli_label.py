@@ -32,6 +32,7 @@ import numpy as np
 import typer
 from pydantic import ValidationError as PydanticValidationError
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from hipkin_core.errors import HipkinError, ValidationError, pydantic_message
@@ -132,11 +133,28 @@ def label(
     overlay: Annotated[bool, typer.Option("--overlay/--no-overlay", help="Write overlay.mp4.")] = True,
     cache: Annotated[bool, typer.Option("--cache/--no-cache", help="Keep and reuse the per-frame cache.")] = True,
     force: Annotated[bool, typer.Option("--force", help="Replace an existing --out folder.")] = False,
+    imu: Annotated[
+        Optional[Path],
+        typer.Option(
+            help="An IMU session (.csv, .json or stem) recorded with the video: also write OUT/training/, a "
+            "dataset of that session with the vision labels on its clock, for hipkin adapt."
+        ),
+    ] = None,
+    offset: Annotated[
+        Optional[float],
+        typer.Option(
+            help="Seconds added to the video's times to reach the IMU session's clock (default, with --imu: "
+            "estimated from the data as hipkin sync does, refused when not confident)."
+        ),
+    ] = None,
 ) -> None:
     """Label VIDEO: detector → tracker → 2D pose (→ lifter | monocular 3D) → angles → filter."""
     from hipkin_core.video import VideoFile
 
     check_output_folder(out, force=force)
+    if offset is not None and imu is None:
+        raise ValidationError("--offset: only meaningful with --imu SESSION (the clock the labels go onto)")
+    imu_session = _read_imu(imu) if imu is not None else None  # a bad session is refused before any work
     named = dict(zip(ROLES, (detector, tracker, pose2d, lifter, pose3d, angles, filter)))
     chosen = build_config(preset, config, named, set_ or [], leg_identity=leg_identity)
     if stride < 1:
@@ -149,7 +167,7 @@ def label(
     console.print(f"chain: {chain!r}; leg identity: {chain.leg_identity.method}", highlight=False)
     _report_video(clip)
     for note in notes["messages"]:
-        console.print(f"[yellow]{note}[/]", highlight=False)
+        console.print(f"[yellow]{escape(note)}[/]", highlight=False)
     working = out.parent / f".{out.name}.cache"
     with output_folder(out, force=force, what="labels folder") as tmp:
         if cache and (out / ".cache").is_dir() and not working.exists():
@@ -161,7 +179,7 @@ def label(
             labels = _run(chain, clip, frame_cache)
         seconds = time.perf_counter() - started
         for warning in _unique(caught):
-            console.print(f"[yellow]warning:[/] {warning}", highlight=False)
+            console.print(f"[yellow]warning:[/] {escape(warning)}", highlight=False)
         _check_subject(labels, video)
         _check_short(chain, labels, video)
         provenance = {
@@ -179,6 +197,10 @@ def label(
             provenance["cache"] = {**provenance["cache"], "folder": ".cache (in the --out folder)"}
         if notes["meaningless"]:
             provenance["meaningless_because"] = notes["meaningless"]
+        if imu is not None:
+            provenance["imu"] = write_training(
+                tmp, labels, imu_session, imu, offset, extractor=chain.stages["angles"].stage
+            )
         with _bars() as bars:
             task = bars.add_task("overlay", total=len(labels.track), visible=overlay)
             write_outputs(
@@ -198,6 +220,53 @@ def label(
     console.print(f"labelled {len(labels.track)} frames in {seconds:.1f} s ({fps:.1f} frames/s); wrote {out}")
     if notes["meaningless"]:
         console.print("[bold yellow]these labels are meaningless (random weights); see provenance.json[/]")
+
+
+# ------------------------------------------------------------------------------------ training data
+def _read_imu(path: Path) -> Any:
+    from hipkin_core.sessions import read_session
+
+    return read_session(path)
+
+
+def write_training(
+    folder: Path, labels: Any, imu_session: Any, imu_path: Path, offset_s: float | None, *, extractor: Any = None
+) -> dict[str, Any]:
+    """``folder/training/``: a dataset of ``imu_session`` whose labels are the vision angles on its clock
+    (low-confidence samples masked; :func:`hipkin_core.label_sessions.labels_to_session`), the offset
+    given or estimated (:func:`hipkin_core.sync.sync_labels`). Returns what the provenance records."""
+    from hipkin_core.label_sessions import labels_to_session
+    from hipkin_core.sessions import write_dataset
+
+    record: dict[str, Any] = {"session": str(imu_path), "folder": "training"}
+    if offset_s is None:
+        from hipkin_core.sync import sync_labels
+
+        try:
+            result = sync_labels(labels, imu_session)
+        except ValidationError as error:
+            hint = "" if "--offset" in str(error) else "; give --offset SECONDS instead (docs/sync.md)"
+            raise ValidationError(f"--imu {imu_path}: {error}{hint}") from None
+        offset_s = result.offset_s
+        record["offset_source"] = "estimated (hipkin sync)"
+        record["sync"] = result.as_dict()
+        console.print(f"offset video → IMU clock: {offset_s:+.3f} s (estimated; see docs/sync.md)", highlight=False)
+    else:
+        record["offset_source"] = "given (--offset)"
+    record["offset_s"] = float(offset_s)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        session = labels_to_session(
+            labels, imu_session, offset_s=offset_s, extractor=extractor, provenance={"labels": "hipkin label"}
+        )
+    record["warnings"] = _unique(caught)
+    for warning in record["warnings"]:
+        console.print(f"[yellow]warning:[/] {escape(warning)}", highlight=False)
+    write_dataset([session], folder / "training")
+    labelled = 0 if session.labels is None else int(np.isfinite(session.labels.values).any(axis=1).sum())
+    record["labelled_samples"] = labelled
+    console.print(f"training session: {labelled} of {len(session)} IMU samples labelled → training/", highlight=False)
+    return record
 
 
 # ---------------------------------------------------------------------------------------------- config
@@ -457,7 +526,7 @@ def write_outputs(
         plot_angles(labels, folder / "angles.png", title=Path(clip.source).name)
         written.append("angles.png")
     except HipkinError as error:  # matplotlib absent
-        console.print(f"[yellow]angles.png skipped: {error}[/]")
+        console.print(f"[yellow]angles.png skipped: {escape(str(error))}[/]")
         provenance["plot"] = f"skipped: {error}"
     provenance["files"] = [*written, "provenance.json"]
     (folder / "provenance.json").write_text(json.dumps(provenance, indent=2, default=repr), encoding="utf-8")

@@ -6,6 +6,7 @@ The toy video is written losslessly (FFV1 in AVI) so the colour-dot models read 
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 from pathlib import Path
 
@@ -232,11 +233,18 @@ def test_the_paper_chain_without_its_weights_is_refused_naming_them(walk, tmp_pa
     video, _ = walk
     code, text = run([video, "--out", tmp_path / "labels", "--preset", "paper"], capsys)
     assert code == 1, text
+    if importlib.util.find_spec("torch") is None:  # the torch-free profile: its stages say what they need
+        assert "needs torch" in text and "pip install 'hipkin[" in text, text
+        return
     for needed in ("yolov8n", "vitpose-base-mmpose", "videopose3d-h36m-detectron-coco", "--allow-random-weights"):
         assert needed in text
     assert not (tmp_path / "labels").exists()
 
 
+@pytest.mark.skipif(
+    importlib.util.find_spec("torch") is None,
+    reason="the paper chain's ViTPose and VideoPose3D need torch ('hipkin[vitpose]')",
+)
 def test_random_weights_run_only_when_allowed_and_are_marked_meaningless(walk, tmp_path, capsys):
     video, _ = walk
     out = tmp_path / "labels"
@@ -277,3 +285,47 @@ def test_a_rotated_phone_video_and_a_variable_frame_rate_are_reported(tmp_path, 
     assert code == 0 and "variable frame rate (frame steps 33.3–66.7 ms)" in text, text
     _, values, _ = read_csv(tmp_path / "vfr" / "labels.csv")
     np.testing.assert_allclose(values[:, 0], stamps, atol=2e-3)
+
+
+@pytest.fixture(scope="module")
+def imu_session(tmp_path_factory):
+    """A simulated IMU session (4 s) written to a file, for --imu."""
+    from hipkin_core.plugins import get_registry
+    from hipkin_core.sessions import write_session
+
+    session = get_registry().get("sensor", "simulated", protocol="1.0:4").session
+    csv_path, _ = write_session(session, tmp_path_factory.mktemp("imu") / "walk-imu")
+    return csv_path
+
+
+def test_imu_and_offset_write_a_training_dataset_on_the_imu_clock(walk, imu_session, tmp_path, capsys):
+    from hipkin_core.sessions import read_dataset
+
+    video, _ = walk
+    out = tmp_path / "labels"
+    code, text = run([video, "--out", out, *TOYS, "--no-overlay", "--imu", imu_session, "--offset", "1.0"], capsys)
+    assert code == 0, text
+    assert "IMU samples labelled → training/" in text
+    (session,) = read_dataset(out / "training")
+    assert session.metadata.label_source == "vision"
+    labelled = np.isfinite(session.labels.values).any(axis=1)
+    times = session.imu.times[labelled]
+    assert labelled.sum() > 0 and times.min() >= 1.0 - 1e-9 and times.max() <= 1.0 + FRAMES / 30.0 + 1e-9
+    record = json.loads((out / "provenance.json").read_text())["imu"]
+    assert record["offset_source"] == "given (--offset)" and record["offset_s"] == 1.0
+
+
+def test_imu_without_an_offset_is_synced_or_refused_before_anything_is_written(walk, imu_session, tmp_path, capsys):
+    video, _ = walk  # 1.5 s of labels: too short for a confident sync
+    code, text = run([video, "--out", tmp_path / "labels", *TOYS, "--no-overlay", "--imu", imu_session], capsys)
+    assert code == 1 and "--offset" in text and "Traceback" not in text, text
+    assert not (tmp_path / "labels").exists()
+
+
+def test_imu_options_are_checked_before_work(walk, tmp_path, capsys):
+    video, _ = walk
+    code, text = run([video, "--out", tmp_path / "labels", *TOYS, "--offset", "1.0"], capsys)
+    assert code == 1 and "--offset: only meaningful with --imu" in text
+    code, text = run([video, "--out", tmp_path / "labels", *TOYS, "--imu", tmp_path / "none.csv"], capsys)
+    assert code == 1 and "none" in text and "Traceback" not in text, text
+    assert not (tmp_path / "labels").exists()
