@@ -148,7 +148,7 @@ def main() -> None:
         print(result.stderr.rstrip())
         print("---")
         summary = json.loads(summary_path.read_text())
-        log = read_session(folder / "log" / "bench")
+        log = read_session(folder / "log" / "bench", allow_gaps=True)  # skipped periods leave gaps (docs/suit.md)
         angles = estimates(log)
         from hipkin_core.models import load_estimator
 
