@@ -96,6 +96,13 @@ class ConfidenceRule(BaseModel):
     swap_factor: float = Field(
         default=0.2, ge=0.0, le=1.0, description="multiplier of sided joints where a frame contradicts the near side"
     )
+    merged_factor: float = Field(
+        default=0.2,
+        ge=0.0,
+        le=1.0,
+        description="multiplier of both legs' distal joints (knee down) in frames where the 2D model put both "
+        "legs' labels on one leg (hipkin_core.leg_identity reports them; they are not corrected)",
+    )
     spread_s: float = Field(default=0.0, ge=0.0, description="angle confidence = its minimum over this centred window")
     threshold: float = Field(default=0.2, ge=0.0, le=1.0, description="samples below this confidence are masked")
 
@@ -328,8 +335,12 @@ def label_confidence(
     extractor: Any = None,
     columns: Sequence[str] | None = None,
     rule: ConfidenceRule | None = None,
+    merged: np.ndarray | None = None,
 ) -> LabelConfidence:
     """The confidence of every label sample and joint (rules of the module docstring).
+
+    ``merged``: a boolean mask of the frames where both legs' labels sit on one leg (e.g. from
+    :class:`~hipkin_core.leg_identity.LegIdentityReport`); their distal leg joints get ``merged_factor``.
 
     Scores come from ``keypoints2d`` (the pose model's), else from ``keypoints3d.scores``, else 1; the
     near side from ``keypoints3d`` (camera frame) where given, else from the 2D scores. ``track`` (the
@@ -365,6 +376,14 @@ def label_confidence(
         factor[side == LEFT, right] = rule.far_side_factor
         factor[contradicted, left] *= rule.swap_factor
         factor[contradicted, right] *= rule.swap_factor
+    if merged is not None:
+        merged = np.asarray(merged, dtype=bool)
+        if merged.shape != (len(times),):
+            raise ValidationError(f"label_confidence.merged: expected {len(times)} frame flags, found {merged.shape}")
+        for left, right in _sided_pairs(layout):
+            if _unsided(layout.joints[left]) not in ("hip", "shoulder", "elbow", "wrist", "eye", "ear"):
+                factor[merged, left] *= rule.merged_factor
+                factor[merged, right] *= rule.merged_factor
     if track is not None:
         factor[~track.found] = 0.0
         factor[track.interpolated] *= rule.interpolated_factor
@@ -431,7 +450,19 @@ def video_label_confidence(
         extractor=extractor,
         columns=labels.angles.columns,
         rule=rule,
+        merged=_merged_frames(labels),
     )
+
+
+def _merged_frames(labels: Any) -> np.ndarray | None:
+    """The frames a labelling run's leg-identity step reported as merged legs (None when it has no report)."""
+    report = getattr(labels, "leg_identity", None)
+    if report is None or labels.keypoints2d is None:
+        return None
+    mask = np.zeros(len(labels.keypoints2d), dtype=bool)
+    for run in report.merged:
+        mask[run.start_frame : run.stop_frame + 1] = True
+    return mask
 
 
 __all__ = [

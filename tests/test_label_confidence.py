@@ -164,6 +164,22 @@ def test_track_gaps_are_zero_and_interpolated_boxes_scaled():
     np.testing.assert_allclose(knee[:5], 0.9)
 
 
+def test_merged_leg_frames_scale_the_distal_leg_joints_down():
+    """Frames where the 2D model put both legs' labels on one leg (leg_identity's ``merged`` report): the
+    knees and ankles of both legs count for ``merged_factor``, hips (and so the pelvis) do not."""
+    kp = _keypoints(length=20)
+    merged = np.zeros(20, dtype=bool)
+    merged[4:7] = True
+    confidence = label_confidence(kp, merged=merged, rule=ConfidenceRule(merged_factor=0.25))
+    for joint in ("left_knee", "right_knee", "left_ankle", "right_ankle"):
+        np.testing.assert_allclose(confidence.joint(joint)[4:7], 0.9 * 0.25)
+        np.testing.assert_allclose(confidence.joint(joint)[~merged], 0.9)
+    np.testing.assert_allclose(confidence.joint("left_hip"), 0.9)
+    np.testing.assert_allclose(confidence.column("left_knee_flexion")[4:7], 0.225)
+    with pytest.raises(ValidationError, match="merged: expected 20 frame flags"):
+        label_confidence(kp, merged=merged[:5])
+
+
 def test_spread_takes_the_window_minimum():
     kp = _set(_keypoints(length=30, score=0.9), [15], "right_knee", 0.2)
     spread = label_confidence(kp, rule=ConfidenceRule(spread_s=0.2, swap_factor=1.0)).column("right_knee_flexion")
