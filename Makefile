@@ -20,7 +20,7 @@ $(STAMP): pyproject.toml examples/hipkin-one-euro/pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/hipkin demo --out demo-output
+	$(VENV)/bin/hipkin demo --out demo-output --force  # the Makefile's own folder: a rerun replaces it
 
 test: $(STAMP)
 	$(PY) -m ruff check .

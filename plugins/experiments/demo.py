@@ -25,7 +25,7 @@ from rich.table import Table
 
 from hipkin_core.cli_models import check_ratio
 from hipkin_core.outputs import check_output_folder, output_folder, reporting_os_errors
-from hipkin_core.progress import step
+from hipkin_core.progress import step, table_console
 
 console = Console()
 DEADLINE_MS = 20.0
@@ -130,7 +130,7 @@ def demo(
             means[pairing] = float(np.nanmean(score.rmse))
             table.add_row(pairing, *(f"{v:.2f}" for v in score.rmse), f"{means[pairing]:.2f}")
         table.add_row("vision labels", *(f"{v:.2f}" for v in fold.label_rmse), f"{np.nanmean(fold.label_rmse):.2f}")
-        console.print(table)
+        table_console(console).print(table)
         console.print(
             f"RMSE reduction of AB+SK vs AB: {improvement(means['AB→SK'], means['AB+SK→SK']):.1f} %, "
             f"vs SK: {improvement(means['SK→SK'], means['AB+SK→SK']):.1f} % (paper: 9.7 % and 19.9 %)"

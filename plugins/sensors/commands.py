@@ -13,7 +13,7 @@ from rich.console import Console
 from rich.table import Table
 
 from hipkin_core.errors import ValidationError, pydantic_message
-from hipkin_core.progress import step
+from hipkin_core.progress import step, table_console
 
 console = Console()
 
@@ -63,7 +63,7 @@ def simulate(
     for session in sessions:
         knee_range = [f"{np.ptp(session.labels.column(f'{side}_knee_flexion')):.1f}" for side in ("right", "left")]
         table.add_row(session.metadata.session_id, str(len(session)), f"{session.imu.duration:.1f}", *knee_range)
-    console.print(table)
+    table_console(console).print(table)
     if plot:
         from hipkin_core.plots import plot_session
 
