@@ -60,6 +60,15 @@ from hipkin_core.stages import Adapter, Estimator
 from hipkin_plugins.estimators.budget import FixedBudgetWarning
 
 Strategy = Literal["fine-tune", "head", "replay"]
+#: The device effects of the base's training stay off while adapting (only ``augment_rotation_deg`` applies).
+NO_DEVICE_EFFECTS = {
+    "augment_gain_pct": 0.0,
+    "augment_accel_bias_mg": 0.0,
+    "augment_gyro_bias_dps": 0.0,
+    "augment_accel_noise_mg": 0.0,
+    "augment_gyro_noise_dps": 0.0,
+    "augment_clip_prob": 0.0,
+}
 
 
 class TransferAdapter(Adapter):
@@ -83,6 +92,10 @@ class TransferAdapter(Adapter):
         confidence: Literal["weight", "mask", "ignore"] = "weight",
         min_confidence: float = 0.0,
         joints: Sequence[str] | None = None,
+        anchor: float = 0.0,
+        wise_alpha: float = 1.0,
+        soup: int = 1,
+        augment_rotation_deg: float = 0.0,
     ):
         if strategy not in ("fine-tune", "head", "replay"):
             raise ValidationError(f"TransferAdapter.strategy: expected fine-tune, head or replay, found {strategy!r}")
@@ -117,6 +130,18 @@ class TransferAdapter(Adapter):
             raise ValidationError(f"TransferAdapter.joints: expected a list of output names or None, found {joints!r}")
         self.confidence, self.min_confidence = confidence, float(min_confidence)
         self.joints = None if joints is None else tuple(str(j) for j in joints)
+        if not anchor >= 0:
+            raise ValidationError(f"TransferAdapter.anchor: expected a number >= 0, found {anchor!r}")
+        if not 0 <= wise_alpha <= 1:
+            raise ValidationError(f"TransferAdapter.wise_alpha: expected a number in [0, 1], found {wise_alpha!r}")
+        if not (isinstance(soup, int) and soup >= 1):
+            raise ValidationError(f"TransferAdapter.soup: expected an integer >= 1, found {soup!r}")
+        if not 0 <= augment_rotation_deg <= 45:
+            raise ValidationError(
+                f"TransferAdapter.augment_rotation_deg: expected a number in [0, 45], found {augment_rotation_deg!r}"
+            )
+        self.anchor, self.wise_alpha, self.soup = float(anchor), float(wise_alpha), soup
+        self.augment_rotation_deg = float(augment_rotation_deg)
 
     def get_params(self) -> dict[str, Any]:
         return {
@@ -137,6 +162,10 @@ class TransferAdapter(Adapter):
             "confidence": self.confidence,
             "min_confidence": self.min_confidence,
             "joints": None if self.joints is None else list(self.joints),
+            "anchor": self.anchor,
+            "wise_alpha": self.wise_alpha,
+            "soup": self.soup,
+            "augment_rotation_deg": self.augment_rotation_deg,
         }
 
     def _replay_data_sessions(self) -> list[Session]:
@@ -220,7 +249,8 @@ class TransferAdapter(Adapter):
                 "seed": self.seed,
                 "validation_fraction": 0.0,
                 "validation_sessions": (),
-                "augment_rotation_deg": 0.0,
+                "augment_rotation_deg": self.augment_rotation_deg,
+                **NO_DEVICE_EFFECTS,
                 "progress": self.progress,
                 "num_threads": self.num_threads,
                 **({} if self.truncate_prob is None else {"truncate_prob": self.truncate_prob}),
@@ -235,7 +265,7 @@ class TransferAdapter(Adapter):
                 _, selection = self._train(base, self._with_replay(train_chunks, pool, rng), validation, config)
                 config = config.model_copy(update={"max_epochs": selection.best_epoch})
         chunks = self._with_replay(new_chunks, pool, rng)
-        network, history = self._train(base, chunks, [], config)
+        network, history = self._final(base, chunks, config)
         labelled = int(sum(c.mask().any(axis=0).sum() for c in new_chunks))
         return base.with_network(
             network,
@@ -300,15 +330,51 @@ class TransferAdapter(Adapter):
             return None
         return train, validation
 
-    def _train(self, base, chunks: list, validation: list, config):
-        """A copy of the base network trained on ``chunks`` (early stopping on ``validation`` if any)."""
+    def _final(self, base, chunks: list, config):
+        """The adapted network: ``soup`` fine-tunes (seeds ``seed``, ``seed + 1``, ...) averaged weight by
+        weight, then moved ``wise_alpha`` of the way from the base weights toward that average."""
+        import torch
+
+        runs = [self._train(base, chunks, [], config, seed=self.seed + k) for k in range(self.soup)]
+        network, history = runs[0]
+        if self.soup == 1 and self.wise_alpha == 1.0:
+            return network, history
+        start = base.trained_network().state_dict()
+        states = [n.state_dict() for n, _ in runs]
+        merged = {}
+        for name, value in start.items():
+            if not value.is_floating_point():
+                merged[name] = value
+                continue
+            mean = torch.stack([s[name] for s in states]).mean(dim=0)
+            merged[name] = torch.lerp(value, mean, self.wise_alpha)
+        network.load_state_dict(merged)
+        history.seconds = sum(h.seconds for _, h in runs)
+        return network, history
+
+    def _train(self, base, chunks: list, validation: list, config, *, seed: int | None = None):
+        """A copy of the base network trained on ``chunks`` (early stopping on ``validation`` if any),
+        with the L2-SP pull ``anchor × Σ (w − w_base)²`` toward the base weights when ``anchor`` > 0."""
+        from hipkin_plugins.estimators.tcn.augment import RotationAugmenter
         from hipkin_plugins.estimators.tcn.training import torch_settings, train_network
 
+        seed = self.seed if seed is None else seed
         network = base.trained_network()
-        with torch_settings(self.seed, self.num_threads):
+        degrees = self.augment_rotation_deg
+        augmenter = RotationAugmenter(base.input_channels, degrees) if degrees else None
+        with torch_settings(seed, self.num_threads):
             for parameter in network.blocks.parameters():
                 parameter.requires_grad_(self.strategy != "head")
-            history = train_network(network, chunks, validation, config, rng=np.random.default_rng(self.seed))
+            trained = [p for p in network.parameters() if p.requires_grad]
+            anchors = [p.detach().clone() for p in trained]
+
+            def pull():
+                return self.anchor * sum(((p - a) ** 2).sum() for p, a in zip(trained, anchors))
+
+            history = train_network(
+                network, chunks, validation, config, augmenter=augmenter, rng=np.random.default_rng(seed),
+                penalty=pull if self.anchor > 0 else None,
+            )  # fmt: skip
             for parameter in network.parameters():
                 parameter.requires_grad_(True)
         return network, history

@@ -14,7 +14,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -239,11 +239,14 @@ def train_network(
     *,
     augmenter: Augmenter | None = None,
     rng: np.random.Generator | None = None,
+    penalty: Callable[[], torch.Tensor] | None = None,
 ) -> TrainingHistory:
     """Train ``network`` in place (Adam, early stopping on ``validation`` if given); returns the history.
 
     ``augmenter`` transforms each chunk's inputs every epoch; a :class:`RotationAugmenter` is followed by
     the device effects ``config`` asks for (:func:`~hipkin_plugins.estimators.tcn.augment.with_device_effects`).
+    ``penalty`` (e.g. the adapter's pull toward its base weights) is added to every step's loss; the
+    recorded ``train_loss`` stays the data loss.
 
     Call inside :func:`torch_settings` for reproducible results. Ends with the best validation
     weights loaded (the last ones without validation) and the network in eval mode."""
@@ -282,7 +285,7 @@ def train_network(
                 prediction = network(x_t, normalised_output=True)
                 loss = masked_mse(prediction, network.normalise_target(y_t), mask_t, w_t)
                 optimiser.zero_grad(set_to_none=True)
-                loss.backward()
+                (loss if penalty is None else loss + penalty()).backward()
                 optimiser.step()
                 count = int(mask.sum())
                 loss_sum += float(loss.detach()) * count
