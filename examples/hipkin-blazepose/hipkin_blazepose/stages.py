@@ -13,13 +13,17 @@ one by its own rule (on the Sports2D sample clip, the man on the box rather than
   image mode.
 * ``blazepose-3d`` (:class:`BlazePose3D`): world landmarks — metres, origin between the hips
   (``root_relative``), axes of the camera (x right, y down, z away from the camera); ``mode`` image or
-  video as above.
+  video as above. ``unreliable_legs="drop"`` (default): in frames where BlazePose's own leg labels
+  are unreliable (its image legs exchanged by continuity, or merged; :mod:`hipkin_blazepose.legs`)
+  the world landmarks below the hips are NaN with score 0, and an :class:`UnreliableLegsWarning`
+  names the frames; ``"keep"`` leaves them as BlazePose gave them.
 
 A frame where the track is lost, or where BlazePose finds nobody in the crop, is NaN with score 0.
 """
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, ClassVar
@@ -32,9 +36,16 @@ from hipkin_core.video import Frame, Video, check_image
 
 from hipkin_blazepose.crops import SquareCrop, cut, square_around
 from hipkin_blazepose.layout import BLAZEPOSE33
+from hipkin_blazepose.legs import drop_lower_legs, unreliable_legs
 from hipkin_blazepose.runner import NUM_LANDMARKS, BlazePoseRunner, Landmarks, model_files
 
 MODES = ("image", "video")
+UNRELIABLE_LEGS = ("drop", "keep")
+
+
+class UnreliableLegsWarning(UserWarning):
+    """``blazepose-3d`` dropped the world legs below the hips in frames where BlazePose's leg labels were
+    unreliable (exchanged or merged)."""
 
 
 class _BlazePoseStage:
@@ -191,7 +202,9 @@ class BlazePose2DVideo(BlazePose2D):
 class BlazePose3D(_BlazePoseStage, MonocularPose3D):
     """BlazePose world landmarks (``blazepose33``; metres, hip-centred, camera axes) of the tracked
     subject from square crops of its boxes; ``mode`` ``image`` (each crop on its own) or ``video``
-    (MediaPipe's tracking over the track). Scores are the landmarks' visibility."""
+    (MediaPipe's tracking over the track). Scores are the landmarks' visibility. ``unreliable_legs``:
+    ``"drop"`` (default) or ``"keep"`` the world legs where BlazePose's leg labels are unreliable (module
+    docstring)."""
 
     output_layout = BLAZEPOSE33
     output_layouts = (BLAZEPOSE33,)
@@ -200,6 +213,7 @@ class BlazePose3D(_BlazePoseStage, MonocularPose3D):
         self,
         *,
         mode: str = "image",
+        unreliable_legs: str = "drop",
         margin: float = 1.25,
         crop_size: int = 256,
         min_detection_confidence: float = 0.5,
@@ -208,7 +222,12 @@ class BlazePose3D(_BlazePoseStage, MonocularPose3D):
     ) -> None:
         if mode not in MODES:
             raise ValidationError(f"BlazePose3D.mode: expected one of {', '.join(MODES)}, found {mode!r}")
+        if unreliable_legs not in UNRELIABLE_LEGS:
+            raise ValidationError(
+                f"BlazePose3D.unreliable_legs: expected one of {', '.join(UNRELIABLE_LEGS)}, found {unreliable_legs!r}"
+            )
         self.mode = mode
+        self.unreliable_legs = unreliable_legs
         self._set_params(
             margin=margin,
             crop_size=crop_size,
@@ -218,15 +237,31 @@ class BlazePose3D(_BlazePoseStage, MonocularPose3D):
         )
 
     def get_params(self) -> dict[str, Any]:
-        return {"mode": self.mode, **self._params()}
+        return {"mode": self.mode, "unreliable_legs": self.unreliable_legs, **self._params()}
 
     def estimate_video(self, video: Video, track: BoxTrack, keypoints2d: Keypoints2D | None = None) -> Keypoints3D:
         positions = np.full((len(track), NUM_LANDMARKS, 3), np.nan)
         scores = np.zeros((len(track), NUM_LANDMARKS))
+        image = np.full((len(track), NUM_LANDMARKS, 3), np.nan)
+        image[..., 2] = 0.0
         for frame, found in self._track_landmarks(video, track, self.mode):
             if found is not None:
                 positions[frame.index] = found[1].world
                 scores[frame.index] = found[1].image[:, 3]
+                image[frame.index] = _image_keypoints(found)
+        if self.unreliable_legs == "drop":
+            legs = unreliable_legs(
+                Keypoints2D(image, BLAZEPOSE33, fps=video.fps, image_size=track.image_size, times=track.times)
+            )
+            if legs.frames.any():
+                positions, scores = drop_lower_legs(positions, scores, BLAZEPOSE33, legs.frames)
+                warnings.warn(
+                    f"{video.source}: blazepose-3d: BlazePose's leg labels were unreliable in "
+                    f"{legs.describe(track.times)}; its world landmarks below the hips are dropped there (NaN, "
+                    "score 0)",
+                    UnreliableLegsWarning,
+                    stacklevel=2,
+                )
         return Keypoints3D(
             positions,
             BLAZEPOSE33,
@@ -239,4 +274,4 @@ class BlazePose3D(_BlazePoseStage, MonocularPose3D):
         )
 
 
-__all__ = ["BlazePose2D", "BlazePose2DVideo", "BlazePose3D"]
+__all__ = ["BlazePose2D", "BlazePose2DVideo", "BlazePose3D", "UnreliableLegsWarning"]
