@@ -6,7 +6,9 @@ One fold (``run_fold``) for held-out subject *s*:
 2. subject *s* walks the training protocol with a knee brace (SK); its video labels come from the
    vision path (simulated camera keypoints → angles → Savitzky–Golay → IMU clock), never from the
    simulator's ground truth; whole gait cycles per speed are kept up to ``ratio`` × the samples of one
-   subject's AB training session, every other label is masked (the IMU history stays);
+   subject's AB training session (or :class:`CyclesPerSpeed` N cycles of every speed; a cycle runs from one
+   peak flexion of the right thigh to the next, :mod:`hipkin_core.cycles`), every other label is masked
+   (the IMU history stays);
 3. the **SK model** is a TCN trained from scratch on that small set; the **AB+SK model** is the AB
    model adapted to it (the ``transfer`` adapter);
 4. all are scored against the ground truth of subject *s*'s validation-protocol sessions (SK, and AB
@@ -22,14 +24,15 @@ it through the vision path (angle extractor and filter, again from the registry 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+import warnings
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from hipkin_core.containers import JointAngles, Session
-from hipkin_core.cycles import keep_labels_in, labelled_samples, select_cycles
+from hipkin_core.cycles import Cycle, CycleRequestWarning, keep_labels_in, labelled_samples, select_cycles
 from hipkin_core.errors import HipkinError, ValidationError
 from hipkin_core.evaluation import Evaluation, evaluate
 from hipkin_core.metrics import rmse
@@ -75,6 +78,42 @@ class FoldResult:
     seconds: dict[str, float] = field(default_factory=dict)
     adapted: Estimator | None = None
     small_set: list[Session] = field(default_factory=list)
+    adaptation_epochs: int | None = None  # what the adapter recorded in the model's provenance
+
+
+@dataclass(frozen=True)
+class CyclesPerSpeed:
+    """Label ``count`` whole cycles of every constant speed (instead of an SK-to-AB ratio)."""
+
+    count: int
+
+
+#: How much of the SK training walk is labelled: the SK-to-AB ratio, or whole cycles per speed.
+Amount = float | CyclesPerSpeed
+
+
+@dataclass
+class SmallSet:
+    """The personalisation set of one study point: the vision-labelled walk with labels kept only in the
+    chosen ``cycles``, the label error there (per angle), and ``notes``: how the request fell short, if
+    it did (:class:`~hipkin_core.cycles.CycleRequestWarning` messages)."""
+
+    sessions: list[Session]
+    label_error: np.ndarray
+    cycles: list[Cycle]
+    notes: tuple[str, ...] = ()
+
+    @property
+    def key(self) -> tuple[tuple[str, int, int], ...]:
+        """The chosen cycles: two requests with the same key train and score the same models."""
+        return tuple((c.session_id, c.start, c.stop) for c in self.cycles)
+
+    def cycles_by_speed(self) -> dict[str, int]:
+        """Labelled cycles per constant-speed interval."""
+        counts: dict[str, int] = {}
+        for cycle in self.cycles:
+            counts[cycle.interval] = counts.get(cycle.interval, 0) + 1
+        return dict(sorted(counts.items()))
 
 
 def simulated_walk(
@@ -129,6 +168,7 @@ class PreparedSubject:
     sk_test: Session
     sk_vision: Session
     sk_truth: JointAngles
+    label_notes: tuple[str, ...] = ()  # the warnings the vision label path gave (e.g. the filter's)
 
 
 def prepare_subject(
@@ -138,44 +178,85 @@ def prepare_subject(
     view: str = "right-side",
     protocols: tuple[str, str] = ("train", "validation"),
     registry: Registry | None = None,
+    label_path: Mapping[str, Any] | None = None,
 ) -> PreparedSubject:
     """Subject ``index + 1`` of ``seed`` as :func:`simulate_subjects` makes it, its SK training walk
-    labelled through the vision path from ``view`` (``protocols``: training and test protocols)."""
+    labelled through the vision path from ``view`` (``protocols``: training and test protocols;
+    ``label_path``: keyword arguments of the source's ``vision_labelled`` — ``angles``, ``filter``,
+    ``filter_params``, ``kind``, ``model`` — default: its own defaults)."""
     registry = get_registry() if registry is None else registry
     ab_train, ab_test, sk_train, sk_test = _walks(registry, index, seed, protocols)
-    vision = sk_train.vision_labelled(view, seed=0, registry=registry)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        vision = sk_train.vision_labelled(view, seed=0, registry=registry, **dict(label_path or {}))
+    notes = tuple(dict.fromkeys(str(w.message) for w in caught))
     truth = sk_train.session.labels
-    return PreparedSubject(ab_train.subject_id, ab_train.session, ab_test.session, sk_test.session, vision, truth)
+    return PreparedSubject(
+        ab_train.subject_id, ab_train.session, ab_test.session, sk_test.session, vision, truth, notes
+    )
+
+
+def choose_small_set(person: PreparedSubject, amount: Amount) -> SmallSet:
+    """The personalisation set of ``person`` for ``amount`` (a ratio or :class:`CyclesPerSpeed`), with the
+    shortfall warnings of the cycle choice kept as notes instead of printed."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", CycleRequestWarning)
+        cycles = _cycles(person.sk_vision, amount, len(person.ab_train))
+    for warning in caught:
+        if not issubclass(warning.category, CycleRequestWarning):
+            warnings.warn_explicit(warning.message, warning.category, warning.filename, warning.lineno)
+    notes = tuple(str(w.message) for w in caught if issubclass(w.category, CycleRequestWarning))
+    small, label_error = _keep(person.sk_vision, person.sk_truth, cycles)
+    return SmallSet(small, label_error, cycles, notes)
 
 
 def prepared_point(
     person: PreparedSubject,
-    ratio: float,
+    small: SmallSet,
     ab_model: Estimator,
     make_tcn: Callable[[], Estimator],
     make_adapter: Callable[[], Any],
     replay: list[Session] | None = None,
 ) -> FoldResult:
-    """:func:`run_fold` of a :class:`PreparedSubject` with its AB model: one point of a study
-    (``replay``: the AB training sessions a ``replay`` adapter mixes in)."""
-    small, label_error = small_set_of(person.sk_vision, person.sk_truth, ratio, len(person.ab_train))
+    """:func:`run_fold` of a :class:`PreparedSubject` with its AB model on the personalisation set
+    ``small``: one point of a study (``replay``: the AB training sessions a ``replay`` adapter mixes in)."""
     return score_point(
-        person.subject, small, label_error, person.ab_test, person.sk_test, len(person.ab_train), ab_model,
-        make_tcn, make_adapter, replay=replay,
+        person.subject, small.sessions, small.label_error, person.ab_test, person.sk_test, len(person.ab_train),
+        ab_model, make_tcn, make_adapter, replay=replay,
     )  # fmt: skip
+
+
+@dataclass
+class Adaptation:
+    """Another adaptation strategy's model at one study point: its scores and what adapting cost."""
+
+    evaluation: Evaluation
+    seconds: float
+    epochs: int | None
 
 
 def prepared_adaptation(
     person: PreparedSubject,
-    ratio: float,
+    small: SmallSet,
     ab_model: Estimator,
     make_adapter: Callable[[], Any],
     name: str,
     replay: list[Session] | None = None,
-) -> Evaluation:
+) -> Adaptation:
     """Only the adapted model of a study point (another adaptation strategy), scored as ``name``."""
-    small, _ = small_set_of(person.sk_vision, person.sk_truth, ratio, len(person.ab_train))
-    return evaluate(_adapt(make_adapter, ab_model, small, replay), [person.sk_test], name=name)
+    started = time.perf_counter()
+    adapted = _adapt(make_adapter, ab_model, small.sessions, replay)
+    seconds = time.perf_counter() - started
+    return Adaptation(evaluate(adapted, [person.sk_test], name=name), seconds, adaptation_epochs(adapted))
+
+
+def adaptation_epochs(model: Estimator) -> int | None:
+    """The epochs the adapter recorded in ``model``'s provenance (None when it recorded none)."""
+    from hipkin_core.models import describe_estimator
+
+    record = describe_estimator(model)["adaptation"] or {}
+    epochs = record.get("epochs") if isinstance(record, dict) else None
+    return int(epochs) if isinstance(epochs, (int, float)) else None
 
 
 def _adapt(make_adapter: Callable[[], Any], base: Estimator, small: list[Session], replay: list[Session] | None) -> Any:
@@ -206,11 +287,20 @@ def vision_small_set(
 
 
 def small_set_of(
-    labelled: Session, truth: JointAngles, ratio: float, ab_samples: int
+    labelled: Session, truth: JointAngles, amount: Amount, ab_samples: int
 ) -> tuple[list[Session], np.ndarray]:
-    """Whole cycles per speed of the vision-``labelled`` session up to ``ratio`` × ``ab_samples``, and
-    their label error against ``truth``."""
-    cycles = select_cycles([labelled], budget_samples=int(round(ratio * ab_samples)))
+    """Whole cycles per speed of the vision-``labelled`` session up to ``amount`` × ``ab_samples`` (or
+    :class:`CyclesPerSpeed` of them), and their label error against ``truth``."""
+    return _keep(labelled, truth, _cycles(labelled, amount, ab_samples))
+
+
+def _cycles(labelled: Session, amount: Amount, ab_samples: int) -> list[Cycle]:
+    if isinstance(amount, CyclesPerSpeed):
+        return select_cycles([labelled], cycles_per_speed=amount.count)
+    return select_cycles([labelled], budget_samples=int(round(amount * ab_samples)))
+
+
+def _keep(labelled: Session, truth: JointAngles, cycles: list[Cycle]) -> tuple[list[Session], np.ndarray]:
     small = keep_labels_in(labelled, cycles)
     label_error = rmse(small.labels.replace(warmup=np.zeros(len(small), bool)), truth)
     return [small], label_error
@@ -279,7 +369,10 @@ def score_point(
         "SK→SK": evaluate(sk_model, [sk_test], name="SK→SK"),
         "AB+SK→SK": evaluate(adapted, [sk_test], name="AB+SK→SK"),
     }
-    return FoldResult(subject, evaluations, label_error, count, count / ab_samples, seconds, adapted, small)
+    return FoldResult(
+        subject, evaluations, label_error, count, count / ab_samples, seconds, adapted, small,
+        adaptation_epochs(adapted),
+    )  # fmt: skip
 
 
 def merge(folds: list[FoldResult]) -> dict[str, Evaluation]:

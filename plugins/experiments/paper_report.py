@@ -1,0 +1,224 @@
+"""The text and figures of ``hipkin experiment paper`` beyond the evaluation report: the reductions next
+to the paper's, adaptation time, the ratio and cycles-per-speed sweeps, and the paper's findings, each
+judged "reproduced" or "not reproduced" from the numbers by a small function of them (:func:`findings`).
+
+Every number here is a mean over subjects (leave-one-subject-out: one held-out subject per fold), ± the
+SD over subjects where one is given; an RMSE of a subject is its mean over the four angles.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hipkin_core.evaluation import Evaluation
+from hipkin_plugins.experiments.personalisation import improvement
+
+#: The paper's RMSE reductions of the AB+SK model on SK subjects: vs the AB model, vs the SK model (%).
+PAPER_VS_AB = 9.7
+PAPER_VS_SK = 19.9
+SK_PAIRINGS = ("AB→SK", "SK→SK", "AB+SK→SK")
+
+
+def pm(values: Sequence[float], digits: int = 2) -> str:
+    """``mean ± SD`` of ``values`` (SD over them, ddof 1; the mean alone for one value)."""
+    data = np.asarray([v for v in values if v is not None and np.isfinite(v)], dtype=float)
+    if data.size == 0:
+        return "—"
+    if data.size == 1:
+        return f"{data[0]:.{digits}f}"
+    return f"{data.mean():.{digits}f} ± {data.std(ddof=1):.{digits}f}"
+
+
+def subject_means(evaluation: Evaluation) -> dict[str, float]:
+    """Each subject's RMSE (deg, mean over the angles and its sessions)."""
+    table: dict[str, list[float]] = {}
+    for score in evaluation.scores:
+        table.setdefault(score.subject, []).append(float(np.nanmean(score.rmse)))
+    return {subject: float(np.mean(values)) for subject, values in table.items()}
+
+
+def joint_means(evaluation: Evaluation) -> dict[str, float]:
+    """Mean RMSE over subjects of the hip angles and of the knee angles (``hip``, ``knee``)."""
+    summary = evaluation.summary
+    return {
+        joint: float(np.nanmean([m for c, m in zip(summary.columns, summary.mean) if joint in c]))
+        for joint in ("hip", "knee")
+    }
+
+
+def reduction_lines(adapted: Sequence[Evaluation], ab: Evaluation, sk: Evaluation) -> list[str]:
+    """Per adapted model (strategy): its RMSE reductions on SK subjects vs the AB and the SK model, from
+    the means over subjects and as mean ± SD of the per-subject reductions, next to the paper's."""
+    ab_of, sk_of = subject_means(ab), subject_means(sk)
+    lines = [
+        "| AB+SK model | RMSE (deg) | reduction vs AB (%) | per subject | reduction vs SK (%) | per subject |",
+        "|---|---|---|---|---|---|",
+    ]
+    for evaluation in adapted:
+        own = subject_means(evaluation)
+        mean = float(np.mean(list(own.values())))
+        cells = [evaluation.name, pm(list(own.values()))]
+        for reference in (ab_of, sk_of):
+            cells.append(f"{improvement(float(np.mean(list(reference.values()))), mean):.1f}")
+            cells.append(pm([improvement(reference[s], own[s]) for s in own], 1))
+        lines.append("| " + " | ".join(cells) + " |")
+    lines.append(f"| paper | | {PAPER_VS_AB} | | {PAPER_VS_SK} | |")
+    return lines
+
+
+def cost_lines(rows: Sequence[tuple[str, Sequence[float], Sequence[int | None]]]) -> list[str]:
+    """``(what, seconds per subject, epochs per subject)`` rows as a table of mean ± SD."""
+    lines = ["| model | seconds per subject | epochs |", "|---|---|---|"]
+    for what, seconds, epochs in rows:
+        known = [float(e) for e in epochs if e is not None]
+        lines.append(f"| {what} | {pm(seconds, 1)} | {pm(known, 1) if known else 'not recorded'} |")
+    return lines
+
+
+def sweep_table(rows: Sequence[Mapping], x_key: str, x_name: str, models: Sequence[str]) -> list[str]:
+    """A sweep (``ratio_sweep.csv`` / ``cycles_sweep.csv`` rows) as a table of mean ± SD over subjects."""
+    header = [f"{x_name} asked", "ratio taken", "cycles per speed taken", "labelled samples", *models, "label RMSE"]
+    lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
+    for x in dict.fromkeys(r[x_key] for r in rows):
+        at = [r for r in rows if r[x_key] == x]
+        low, high = min(r["cycles_per_speed_min"] for r in at), max(r["cycles_per_speed_max"] for r in at)
+        cells = [f"{x:g}", pm([r["ratio"] for r in at], 3), f"{low}" if low == high else f"{low}–{high}"]
+        cells.append(pm([r["labelled_samples"] for r in at], 0))
+        cells += [pm([r[f"{m}_rmse_deg"] for r in at]) for m in models]
+        cells.append(pm([r["label_rmse_deg"] for r in at]))
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def sweep_means(rows: Sequence[Mapping], x_key: str, model: str) -> list[tuple[float, float]]:
+    """``(x, mean RMSE over subjects of model)`` per sweep point, in order."""
+    return [
+        (float(x), float(np.mean([r[f"{model}_rmse_deg"] for r in rows if r[x_key] == x])))
+        for x in dict.fromkeys(r[x_key] for r in rows)
+    ]
+
+
+def plot_sweep(rows: Sequence[Mapping], x_key: str, x_label: str, path: Path, *, scale: float = 1.0) -> None:
+    """RMSE (mean ± SD over subjects) of the AB, SK and AB+SK models along a sweep."""
+    from hipkin_core.plots import _pyplot, _save
+
+    plt = _pyplot()
+    xs = list(dict.fromkeys(r[x_key] for r in rows))
+    figure, axis = plt.subplots(figsize=(6, 4))
+    for key, label in (
+        ("SK→SK_rmse_deg", "SK model"),
+        ("AB+SK→SK_rmse_deg", "AB+SK model"),
+        ("AB→SK_rmse_deg", "AB model"),
+    ):
+        values = [np.array([r[key] for r in rows if r[x_key] == x]) for x in xs]
+        means = [v.mean() for v in values]
+        spread = [v.std(ddof=1) if len(v) > 1 else 0.0 for v in values]
+        axis.errorbar(np.array(xs, dtype=float) * scale, means, yerr=spread, capsize=3, label=label)
+    axis.set_xlabel(x_label)
+    axis.set_ylabel("RMSE on SK validation (deg)")
+    axis.legend()
+    axis.grid(alpha=0.3)
+    _save(figure, path, plt)
+
+
+@dataclass(frozen=True)
+class Finding:
+    """One of the paper's findings: ``reproduced`` (None: the study cannot tell) and the numbers why."""
+
+    claim: str
+    reproduced: bool | None
+    evidence: str
+
+    def line(self) -> str:
+        verdict = {True: "reproduced", False: "not reproduced", None: "not assessed"}[self.reproduced]
+        return f"- **{self.claim}** — {verdict}: {self.evidence}"
+
+
+def adaptation_finding(name: str, ab_sk: float, ab: float, sk: float) -> Finding:
+    """(a) The AB+SK model beats both the AB and the SK model on SK subjects (paper: by 9.7 % and 19.9 %)."""
+    vs_ab, vs_sk = improvement(ab, ab_sk), improvement(sk, ab_sk)
+    beats = vs_ab > 0 and vs_sk > 0
+    size = [
+        f"{what} {value:.1f} % ({'above' if value > paper else 'below'} the paper's {paper} %)"
+        for what, value, paper in (("vs AB", vs_ab, PAPER_VS_AB), ("vs SK", vs_sk, PAPER_VS_SK))
+    ]
+    return Finding(
+        f"{name} beats the AB and the SK model on SK subjects",
+        beats,
+        f"{name} {ab_sk:.2f}°, AB→SK {ab:.2f}°, SK→SK {sk:.2f}°; RMSE reduction " + ", ".join(size) + ".",
+    )
+
+
+def worst_pairing_finding(means: Mapping[str, float]) -> Finding:
+    """(b) SK→SK is the worst pairing on SK subjects (``means``: RMSE of AB→SK, SK→SK, AB+SK→SK)."""
+    worst = max(SK_PAIRINGS, key=lambda p: means[p])
+    listed = ", ".join(f"{p} {means[p]:.2f}°" for p in SK_PAIRINGS)
+    return Finding(
+        "SK→SK is the worst pairing on SK subjects",
+        worst == "SK→SK",
+        f"{listed}; the worst is {worst}.",
+    )
+
+
+def knee_finding(by_pairing: Mapping[str, Mapping[str, float]]) -> Finding:
+    """(c) The knee error is above the hip error — in every pairing (``by_pairing``: hip and knee RMSE)."""
+    above = [p for p, joints in by_pairing.items() if joints["knee"] > joints["hip"]]
+    listed = "; ".join(f"{p} hip {j['hip']:.2f}° knee {j['knee']:.2f}°" for p, j in by_pairing.items())
+    return Finding(
+        "the knee error is above the hip error",
+        len(above) == len(by_pairing),
+        f"knee above hip in {len(above)} of {len(by_pairing)} pairings ({listed}).",
+    )
+
+
+def approach_finding(
+    sk: Sequence[tuple[float, float]], adapted: Sequence[tuple[float, float]], what: str = "ratio"
+) -> Finding:
+    """(d) The SK model approaches the adapted one as the labelled data grow: the gap SK − AB+SK, positive
+    at the smallest sweep point, is smaller at the largest (``sk`` / ``adapted``: ``(x, RMSE)`` per point)."""
+    claim = "the SK model approaches the AB+SK model as the labelled data grow"
+    if len(sk) < 2:
+        return Finding(claim, None, f"the sweep has {len(sk)} {what} value; two or more are needed.")
+    gaps = [(x, s - a) for (x, s), (_, a) in zip(sk, adapted)]
+    first, last = gaps[0][1], gaps[-1][1]
+    listed = ", ".join(f"{x:g}: {g:+.2f}°" for x, g in gaps)
+    if first <= 0:
+        why = f"the SK model is already as good as or better than the AB+SK model at the smallest {what}"
+        return Finding(claim, False, f"gap SK→SK − AB+SK→SK per {what}: {listed}; {why}.")
+    shrinks = last < first
+    return Finding(
+        claim,
+        shrinks,
+        f"gap SK→SK − AB+SK→SK per {what}: {listed}; it {'shrinks' if shrinks else 'does not shrink'} from "
+        f"{first:.2f}° to {last:.2f}°.",
+    )
+
+
+def findings(
+    merged: Mapping[str, Evaluation],
+    sweep: Sequence[Mapping],
+    x_key: str = "ratio_requested",
+    *,
+    others: Sequence[Evaluation] = (),
+) -> list[Finding]:
+    """The paper's four findings judged on the main comparison (``merged``: the four pairings) and a sweep;
+    (a) once per adapted model (``others``: the other strategies' AB+SK→SK)."""
+    means = {p: _mean(merged[p]) for p in merged}
+    return [
+        *(adaptation_finding(e.name, _mean(e), means["AB→SK"], means["SK→SK"]) for e in (merged["AB+SK→SK"], *others)),
+        worst_pairing_finding(means),
+        knee_finding({p: joint_means(e) for p, e in merged.items()}),
+        approach_finding(
+            sweep_means(sweep, x_key, "SK→SK"),
+            sweep_means(sweep, x_key, "AB+SK→SK"),
+            "ratio" if x_key == "ratio_requested" else "cycles per speed",
+        ),
+    ]
+
+
+def _mean(evaluation: Evaluation) -> float:
+    return float(np.mean(list(subject_means(evaluation).values())))
