@@ -51,6 +51,9 @@ Rules (all parameters in :class:`ConfidenceRule`)
    crossing repair re-estimated (the stance leg's knee and foot while the legs cross,
    :mod:`hipkin_core.leg_crossing`) get × ``repaired_factor`` — a prior's estimate, kept as a label at
    a lower confidence.
+8. **Gait-prior fill** (:mod:`hipkin_core.far_leg`): the angle samples it re-estimated (the knee
+   hidden at a crossing of the legs: the stance knee bridged, the far swing knee from the near leg)
+   get × ``filled_factor`` — a prior's estimate, kept as a label at a lower confidence.
 
 The defaults were checked on the simulator's side-view keypoints (``tests/test_label_confidence.py``;
 20 s at 1 m/s, 30 fps, ``sagittal-2d`` against the same extractor on the exact keypoints; measured
@@ -123,6 +126,11 @@ class ConfidenceRule(BaseModel):
         0.5,
         "multiplier of the joints hipkin_core.leg_crossing re-estimated (the stance leg's knee and foot while the "
         "legs cross): a prior's estimate, not the model's",
+    )
+    filled_factor: float = _factor(
+        0.5,
+        "multiplier of the angle samples hipkin_core.far_leg re-estimated from a gait prior (the knee hidden at a "
+        "crossing of the legs)",
     )
     spread_s: float = Field(default=0.0, ge=0.0, description="angle confidence = its minimum over this centred window")
     threshold: float = _factor(0.2, "samples below this confidence are masked")
@@ -358,6 +366,7 @@ def label_confidence(
     rule: ConfidenceRule | None = None,
     merged: np.ndarray | None = None,
     repaired: np.ndarray | None = None,
+    filled: Mapping[str, np.ndarray] | None = None,
 ) -> LabelConfidence:
     """The confidence of every label sample and joint (rules of the module docstring).
 
@@ -365,6 +374,8 @@ def label_confidence(
     :class:`~hipkin_core.leg_identity.LegIdentityReport`); their distal leg joints get ``merged_factor``.
     ``repaired``: a (T, J) boolean mask of the joints the crossing repair re-estimated
     (:func:`~hipkin_core.leg_crossing.repaired_joints`); they get ``repaired_factor``.
+    ``filled``: per angle column a (T,) boolean mask of the samples a gait prior re-estimated
+    (:meth:`~hipkin_core.far_leg.FarLegReport.masks`); they get ``filled_factor``.
 
     Scores come from ``keypoints2d`` (the pose model's), else from ``keypoints3d.scores``, else 1; the
     near side from ``keypoints3d`` (camera frame) where given, else from the 2D scores. ``track`` (the
@@ -422,6 +433,14 @@ def label_confidence(
     joint_conf = base * factor
     per_joint = np.stack([_joint(layout, joint_conf, present, j) for j in joints], axis=1)
     values = np.stack([per_joint[:, [joints.index(j) for j in dependencies[c]]].min(axis=1) for c in dependencies], 1)
+    for column, mask in (filled or {}).items():
+        mask = np.asarray(mask, dtype=bool)
+        if column not in dependencies or mask.shape != (len(times),):
+            raise ValidationError(
+                f"label_confidence.filled[{column!r}]: expected one of the columns {list(dependencies)} with "
+                f"{len(times)} frame flags, found shape {mask.shape}"
+            )
+        values[mask, list(dependencies).index(column)] *= rule.filled_factor
     values = _running(values, _frames(rule.spread_s, times), "min") if rule.spread_s > 0 else values
     return LabelConfidence(
         values=np.clip(values, 0.0, 1.0),
@@ -497,6 +516,7 @@ def video_label_confidence(
         rule=rule,
         merged=_merged_frames(labels),
         repaired=_repaired_joints(labels),
+        filled=_filled_samples(labels),
     )
 
 
@@ -509,6 +529,14 @@ def _merged_frames(labels: Any) -> np.ndarray | None:
     for run in report.merged:
         mask[run.start_frame : run.stop_frame + 1] = True
     return mask
+
+
+def _filled_samples(labels: Any) -> dict[str, np.ndarray] | None:
+    """Per angle column the samples a labelling run's gait-prior fill re-estimated (None without a report)."""
+    report = getattr(labels, "far_leg", None)
+    if report is None or not getattr(report, "filled", ()):
+        return None
+    return report.masks(labels.angles)
 
 
 def _repaired_joints(labels: Any) -> np.ndarray | None:

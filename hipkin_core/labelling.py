@@ -49,7 +49,9 @@ from hipkin_core.containers import (
     TrackReport,
 )
 from hipkin_core.errors import LayoutMismatchError, ValidationError
+from hipkin_core.far_leg import FarLegConfig, FarLegReport, fill_hidden_leg
 from hipkin_core.label_cache import LabelCache, digest
+from hipkin_core.label_confidence import near_side
 from hipkin_core.leg_identity import LegIdentityConfig, LegIdentityMethod, LegIdentityReport, correct_leg_identity
 from hipkin_core.remap import to_layout
 from hipkin_core.resample import align_labels
@@ -114,6 +116,8 @@ class LabellingConfig(BaseModel):
     Give ``lifter`` (after ``pose2d``) or ``pose3d`` (frames straight to 3D), or neither for 2D angles.
     ``filter = false`` leaves the angles unfiltered. ``leg_identity = "continuity"`` (default) corrects
     the 2D model's left/right leg swaps by temporal continuity; ``"model"`` keeps its labels.
+    ``far_leg`` (on by default; ``far_leg = { enabled = false }`` turns it off) re-estimates the knee
+    hidden at each crossing of the legs from a gait prior (:mod:`hipkin_core.far_leg`).
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -127,6 +131,7 @@ class LabellingConfig(BaseModel):
     filter: StageChoice | None = StageChoice(name="savgol")
     batch_size: PositiveInt = 16
     leg_identity: LegIdentityMethod = "continuity"
+    far_leg: FarLegConfig = FarLegConfig()
 
     @field_validator("detector", "tracker", "pose2d", "lifter", "pose3d", "angles", mode="before")
     @classmethod
@@ -243,6 +248,7 @@ class VideoLabels:
     provenance: dict[str, Any] = field(default_factory=dict)
     detections: tuple[Detections, ...] = ()
     leg_identity: LegIdentityReport | None = None
+    far_leg: FarLegReport | None = None
 
     @property
     def track_report(self) -> TrackReport:
@@ -523,6 +529,8 @@ class LabellingChain(PerViewChain):
     Stages are instances (or :class:`ChainStage` entries); ``registry`` (default: the process-wide one)
     is only used to name instances in the provenance. :meth:`from_config` builds them by name."""
 
+    far_leg: FarLegConfig
+
     def __init__(
         self,
         *,
@@ -536,6 +544,7 @@ class LabellingChain(PerViewChain):
         batch_size: int = 16,  # noqa: A002
         registry: Any = None,
         leg_identity: LegIdentityMethod | LegIdentityConfig = "continuity",
+        far_leg: Any = None,  # FarLegConfig | None (Any: callers pass the stages as **dict)
     ) -> None:
         given = {
             "detector": detector,
@@ -547,6 +556,9 @@ class LabellingChain(PerViewChain):
             "filter": filter,
         }
         self._setup(given, batch_size, registry, leg_identity, "LabellingChain")
+        if far_leg is not None and not isinstance(far_leg, FarLegConfig):
+            raise ValidationError(f"LabellingChain.far_leg: expected a FarLegConfig, found {far_leg!r}")
+        self.far_leg = far_leg or FarLegConfig()
         self._check()
 
     # ------------------------------------------------------------------ building
@@ -558,7 +570,7 @@ class LabellingChain(PerViewChain):
 
             registry = get_registry()
         stages = build_stages(config, registry, ROLES)
-        return cls(batch_size=config.batch_size, leg_identity=config.leg_identity, **stages)
+        return cls(batch_size=config.batch_size, leg_identity=config.leg_identity, far_leg=config.far_leg, **stages)
 
     @classmethod
     def from_toml(cls, path: str | Path, registry: Any = None) -> LabellingChain:
@@ -616,9 +628,9 @@ class LabellingChain(PerViewChain):
             f"one JointAngles row per frame ({len(track)})",
             unfiltered,
         )
-        angles = unfiltered
+        angles, far_leg = self._far_leg(video, unfiltered, keypoints2d, keypoints3d)
         if "filter" in self.stages:
-            angles = self.stages["filter"].stage.apply(unfiltered)  # type: ignore[attr-defined]
+            angles = self.stages["filter"].stage.apply(angles)  # type: ignore[attr-defined]
         _warn_tracking(video, track, stacklevel=3)
         record = view_record(video, track, legs, cache)
         provenance = {
@@ -628,8 +640,29 @@ class LabellingChain(PerViewChain):
             **{key: record.pop(key) for key in ("video", "subject_found_frames", "tracking")},
             "stages": self.describe(),
             **record,  # leg identity, cache
+            **({"far_leg": far_leg.record()} if far_leg is not None else {}),
         }
-        return VideoLabels(angles, unfiltered, track, keypoints2d, keypoints3d, provenance, tuple(detections), legs)
+        return VideoLabels(
+            angles, unfiltered, track, keypoints2d, keypoints3d, provenance, tuple(detections), legs, far_leg
+        )
+
+    def _far_leg(
+        self, video: Video, angles: JointAngles, keypoints2d: Keypoints2D | None, keypoints3d: Keypoints3D | None
+    ) -> tuple[JointAngles, FarLegReport | None]:
+        """The angles with the knee hidden at each leg crossing re-estimated (``self.far_leg``), the fill warned."""
+        if not self.far_leg.enabled:
+            return angles, None
+        near = near_side(keypoints2d, keypoints3d)[0] if keypoints2d is not None or keypoints3d is not None else None
+        filled, report = fill_hidden_leg(angles, near if near is not None and len(near) else None, self.far_leg)
+        if report.filled:
+            what = (
+                f"the knee hidden at {len(report.crossings_s)} leg crossings was re-estimated from a gait prior "
+                f"({report.frames_filled} samples; far side {report.far_side or 'unknown'})"
+            )
+            warnings.warn(
+                f"{video.source}: {what} ({_spans(report.filled, about='far_leg')})", LegSwapWarning, stacklevel=3
+            )
+        return filled, report
 
     def _lift(self, keypoints2d: Keypoints2D | None) -> Keypoints3D:
         entry = self.stages["lifter"]
@@ -696,11 +729,11 @@ def view_record(
     return record
 
 
-def _spans(runs: Sequence[Any], shown: int = 5) -> str:
+def _spans(runs: Sequence[Any], shown: int = 5, about: str = "leg_identity") -> str:
     """``"1.000–1.167 s, … and 3 more; see provenance leg_identity"`` for runs with start_s/stop_s."""
     text = ", ".join(f"{run.start_s:.3f}–{run.stop_s:.3f} s" for run in runs[:shown])
     more = f" and {len(runs) - shown} more" if len(runs) > shown else ""
-    return f"{text}{more}; see provenance leg_identity"
+    return f"{text}{more}; see provenance {about}"
 
 
 def _expect(condition: bool, entry: ChainStage, expected: str, found: Any) -> None:

@@ -1,0 +1,374 @@
+"""The hidden leg at each crossing of a single side view: knee angles re-estimated from a gait prior.
+
+In a side view the legs pass each other every step, and a 2D (or monocular 3D) pose model then sees
+one leg over the other. On real clips (the sample clip with YOLO11n-pose, docs/label.md) it draws
+both legs towards each other there: the **stance** knee takes a false flexion peak (drawn towards
+the swinging leg), and the **far** leg's swing — hidden behind the near stance leg — comes out too
+straight. Keypoint scores do not show it (they stay near 1). :func:`fill_hidden_leg` works on the
+angles alone (any extractor, 2D or 3D, any model), with the near side of the view:
+
+1. **Crossings** are where the thighs pass each other: the sign changes of left − right hip flexion,
+   with hysteresis (the difference must reach ``margin_deg`` on each side, so jitter about zero is
+   one crossing). The leg whose hip flexion overtakes the other's is the **swing** leg there; the
+   other is in stance. Consecutive crossings must alternate the swing leg, as in walking; the
+   **stride** ``T`` is twice their median spacing (``min_stride_s``..``max_stride_s``, else the
+   clip is not taken for walking and nothing is changed).
+2. **The window** of a crossing is ``window`` × ``T`` either side of it (a stride fraction, so it
+   scales with cadence); its **anchors** are the frames just outside it.
+3. **The stance knee** inside the window: a linear bridge between its anchor values — a stance knee
+   near midstance moves little. ``stance="lower"`` (the default) keeps the model's value where it
+   is *below* the bridge: the confusion only ever adds flexion to the stance knee (it is drawn
+   towards the more flexed swing leg), so a lower value is the model's, not the artefact.
+4. **The far swing knee** inside the window (the near swing knee is in front and kept): the near
+   knee's swing at the neighbouring crossings where the near leg swings, aligned on those crossings
+   (the previous and next one averaged where both exist) — the other leg half a stride away —
+   scaled to the far knee: gain = the far knee's spread over the near knee's (standard deviations
+   of their whole courses, each smoothed over a tenth of a stride; clipped to [0, ``max_gain``]),
+   offset = the difference of their means, then a linear ramp so it meets the far knee's anchor
+   values. So a far knee with its own, smaller range (a braced knee) keeps its own range: the
+   prior's *shape* comes from the near leg, its *size* from the far one.
+5. **Only where the model is confused**: a window is re-estimated only where the model's knee peak in
+   it departs from the prior's by more than ``confused_deg`` the way the confusion moves it (the
+   stance knee more flexed than the bridge, the far swing knee straighter than the template); where
+   the model saw the legs apart it is kept (so exact keypoints are left as they are).
+
+The defaults (``window=0.15``, ``confused_deg=12``) were chosen on the simulator's side views (seeds
+3–5, both sides; not the study's seed 100) with the sample clip's confusion added (60 % at the
+crossing, tapering over ±0.2 s, as measured on the clip), for the lowest knee error there at no cost
+on exact keypoints; ``tests/test_far_leg.py`` and docs/label.md have the numbers.
+
+The near side comes from the label confidence's near-side cue (:func:`hipkin_core.label_confidence.near_side`:
+3D depth where a lifter ran, else the keypoint scores); without one (a frontal view) no far leg is
+filled, only stance knees are bridged. Nothing is silent: :class:`FarLegReport` lists every filled
+span (side, role, frames, times, and for a far swing the fitted gain); the labelling chain puts it
+in the provenance, warns, and the label confidence lowers the filled samples (``filled_factor``).
+
+Limits: it assumes walking in a side view (thighs crossing twice a stride); the knees are filled,
+the hips are not (at a crossing the thighs are together, so a blend of the two changes little). Where
+a window lacks an anchor, or the near leg has no clean swing within a stride to borrow, the window
+is left as the model gave it (and reported as skipped).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from hipkin_core.containers import JointAngles
+
+SIDES = ("left", "right")
+LEFT, RIGHT = 1, -1  # as hipkin_core.label_confidence's near_side values
+
+
+class FarLegConfig(BaseModel):
+    """How the hidden leg's knee is re-estimated at each crossing (module docstring)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    enabled: bool = True
+    window: float = Field(
+        default=0.15, gt=0, lt=0.25, description="half-width of each crossing's window, as a fraction of the stride"
+    )
+    margin_deg: float = Field(
+        default=10.0, gt=0, description="hysteresis: left − right hip flexion must reach ± this between crossings"
+    )
+    stance: Literal["lower", "bridge", "keep"] = Field(
+        default="lower",
+        description="stance knee: the lower of the model and the bridge, the bridge, or the model's (kept)",
+    )
+    confused_deg: float = Field(
+        default=12.0,
+        description="a window is re-estimated only where the model's knee peak departs from the prior's by more "
+        "than this, the way the confusion moves it (stance: more flexed, far swing: straighter); elsewhere the "
+        "model saw the legs apart and is kept (a large negative value re-estimates every window)",
+    )
+    max_gain: float = Field(default=1.5, gt=0, description="largest gain of the near-leg template for the far knee")
+    min_stride_s: float = Field(default=0.6, gt=0, description="shortest stride taken for walking")
+    max_stride_s: float = Field(default=2.5, gt=0, description="longest stride taken for walking")
+
+
+@dataclass(frozen=True)
+class FilledSpan:
+    """Frames ``start_frame``..``stop_frame`` (inclusive) of ``column`` re-estimated as ``role``
+    (``"stance-bridge"`` or ``"far-swing"``; ``gain``: the near-leg template's fitted gain)."""
+
+    column: str
+    role: str
+    start_frame: int
+    stop_frame: int
+    start_s: float
+    stop_s: float
+    gain: float | None = None
+
+    @property
+    def frames(self) -> int:
+        return self.stop_frame - self.start_frame + 1
+
+    def record(self) -> dict[str, Any]:
+        record: dict[str, Any] = {
+            "column": self.column,
+            "role": self.role,
+            "start_frame": self.start_frame,
+            "stop_frame": self.stop_frame,
+            "start_s": round(self.start_s, 6),
+            "stop_s": round(self.stop_s, 6),
+        }
+        if self.gain is not None:
+            record["gain"] = round(self.gain, 4)
+        return record
+
+
+@dataclass(frozen=True)
+class FarLegReport:
+    """What :func:`fill_hidden_leg` did: the parameters, the far side, the stride, the crossings, the
+    filled spans, and the reason where it changed nothing."""
+
+    params: dict[str, Any]
+    far_side: str | None = None
+    stride_s: float | None = None
+    crossings_s: tuple[float, ...] = ()
+    filled: tuple[FilledSpan, ...] = ()
+    skipped: tuple[str, ...] = ()
+
+    @property
+    def frames_filled(self) -> int:
+        return sum(span.frames for span in self.filled)
+
+    def masks(self, angles: JointAngles) -> dict[str, np.ndarray]:
+        """Per filled column of ``angles``: (T,) bool, the samples that were re-estimated."""
+        out: dict[str, np.ndarray] = {}
+        for span in self.filled:
+            if span.column in angles.columns:
+                mask = out.setdefault(span.column, np.zeros(len(angles), dtype=bool))
+                mask[span.start_frame : span.stop_frame + 1] = True
+        return out
+
+    def record(self) -> dict[str, Any]:
+        return {
+            "params": dict(self.params),
+            "far_side": self.far_side,
+            "stride_s": None if self.stride_s is None else round(self.stride_s, 4),
+            "crossings_s": [round(t, 4) for t in self.crossings_s],
+            "frames_filled": self.frames_filled,
+            "filled": [span.record() for span in self.filled],
+            "skipped": list(self.skipped),
+        }
+
+
+def thigh_crossings(angles: JointAngles, margin_deg: float) -> list[tuple[float, int]]:
+    """``(time, swing side)`` of each crossing of the thighs (left − right hip flexion changing sign
+    with hysteresis ``margin_deg``); swing side :data:`LEFT` or :data:`RIGHT` (the leg overtaking)."""
+    difference = angles.column("left_hip_flexion") - angles.column("right_hip_flexion")
+    times = angles.times
+    out: list[tuple[float, int]] = []
+    state, last = 0, -1  # the sign reached, and the last frame at that sign's margin
+    for frame in np.flatnonzero(np.isfinite(difference)):
+        value = difference[frame]
+        sign = 1 if value >= margin_deg else -1 if value <= -margin_deg else 0
+        if sign == 0:
+            continue
+        if state == -sign:
+            out.append((_zero_time(times, difference, last, int(frame)), sign))
+        state, last = sign, int(frame)
+    return out
+
+
+def _zero_time(times: np.ndarray, difference: np.ndarray, start: int, stop: int) -> float:
+    """The mean time of the sign changes of ``difference`` between frames ``start`` and ``stop``."""
+    index = np.arange(start, stop + 1)
+    index = index[np.isfinite(difference[index])]
+    values = difference[index]
+    found = []
+    for a, b in zip(index[:-1], index[1:]):
+        va, vb = difference[a], difference[b]
+        if va == 0.0:
+            found.append(float(times[a]))
+        elif np.sign(va) != np.sign(vb):
+            found.append(float(times[a] + (times[b] - times[a]) * va / (va - vb)))
+    return float(np.mean(found)) if found else float(times[index[np.argmin(np.abs(values))]])
+
+
+def fill_hidden_leg(
+    angles: JointAngles, near_side: np.ndarray | int | None, config: FarLegConfig | None = None
+) -> tuple[JointAngles, FarLegReport]:
+    """``angles`` with each crossing's stance knee bridged and the far swing knee filled from the near
+    leg (module docstring), and the report. ``near_side``: per frame (or one value) :data:`LEFT`,
+    :data:`RIGHT` or 0 (unknown), as :func:`hipkin_core.label_confidence.near_side` gives it."""
+    config = config or FarLegConfig()
+    params = config.model_dump()
+    needed = {f"{s}_{j}_flexion" for s in SIDES for j in ("hip", "knee")}
+    if not config.enabled:
+        return angles, FarLegReport(params, skipped=("disabled",))
+    if not needed <= set(angles.columns):
+        return angles, FarLegReport(params, skipped=(f"needs columns {sorted(needed)}; found {list(angles.columns)}",))
+    far = _far_side(near_side, len(angles))
+    crossings = thigh_crossings(angles, config.margin_deg)
+    report = FarLegReport(params, SIDES[0 if far == LEFT else 1] if far else None)
+    stride = _stride(crossings)
+    if stride is None or not config.min_stride_s <= stride <= config.max_stride_s:
+        found = "fewer than 3 alternating thigh crossings" if stride is None else f"a stride of {stride:.2f} s"
+        return angles, _with(report, skipped=(f"not taken for walking: {found}",))
+    times = angles.times
+    half = config.window * stride
+    windows = [(c, swing, _window(times, c, half)) for c, swing in crossings]
+    values = np.array(angles.values, dtype=np.float64)
+    knee = {side: angles.columns.index(f"{name}_knee_flexion") for side, name in ((LEFT, "left"), (RIGHT, "right"))}
+    filled: list[FilledSpan] = []
+    skipped: list[str] = []
+    for crossing, swing, (start, stop) in windows:
+        if start < 1 or stop > len(times) - 2:
+            skipped.append(f"crossing at {crossing:.3f} s: its window leaves the video")
+            continue
+        name = f"{SIDES[0 if swing == RIGHT else 1]}_knee_flexion"  # the stance leg's
+        if config.stance == "keep":
+            continue
+        done = _bridge(values[:, knee[-swing]], angles.values[:, knee[-swing]], start, stop, config.stance,
+                       config.confused_deg)  # fmt: skip
+        if done == "filled":
+            filled.append(FilledSpan(name, "stance-bridge", start, stop, float(times[start]), float(times[stop])))
+        elif done == "no anchor":
+            skipped.append(f"crossing at {crossing:.3f} s: no anchor for the {name}")
+    if far:
+        spans, notes = _far_swings(angles, values, knee, far, windows, stride, config)
+        filled += spans
+        skipped += notes
+    filled.sort(key=lambda span: (span.start_frame, span.column))
+    out = angles.replace(values=values)
+    return out, _with(report, stride_s=stride, crossings_s=tuple(c for c, _ in crossings), filled=tuple(filled),
+                      skipped=tuple(skipped))  # fmt: skip
+
+
+def _with(report: FarLegReport, **changes: Any) -> FarLegReport:
+    fields = {**report.__dict__, **changes}
+    return FarLegReport(**fields)
+
+
+def _far_side(near_side: np.ndarray | int | None, count: int) -> int:
+    """The far side (LEFT/RIGHT): the other of the side nearer in most frames of ``near_side``; 0 if none."""
+    if near_side is None:
+        return 0
+    near = np.broadcast_to(np.asarray(near_side), (count,))
+    left, right = int((near == LEFT).sum()), int((near == RIGHT).sum())
+    if left == right:
+        return 0
+    return RIGHT if left > right else LEFT
+
+
+def _stride(crossings: list[tuple[float, int]]) -> float | None:
+    """Twice the median spacing of consecutive crossings that alternate the swing leg (None: < 3 crossings)."""
+    if len(crossings) < 3:
+        return None
+    gaps = [b[0] - a[0] for a, b in zip(crossings[:-1], crossings[1:]) if a[1] != b[1]]
+    return 2.0 * float(np.median(gaps)) if len(gaps) >= 2 else None
+
+
+def _window(times: np.ndarray, centre: float, half: float) -> tuple[int, int]:
+    """First and last frame within ``half`` seconds of ``centre``."""
+    inside = np.flatnonzero(np.abs(times - centre) <= half)
+    if inside.size == 0:
+        frame = int(np.argmin(np.abs(times - centre)))
+        return frame, frame
+    return int(inside[0]), int(inside[-1])
+
+
+def _bridge(out: np.ndarray, model: np.ndarray, start: int, stop: int, how: str, confused: float) -> str:
+    """Frames ``start..stop`` of ``out``: a linear bridge between the model's anchor values (the frames
+    either side), or with ``how="lower"`` the lower of it and the model — where the model's peak in the
+    window is more than ``confused`` degrees above the bridge's. ``"filled"``, ``"agrees"`` (unchanged) or
+    ``"no anchor"`` (unchanged)."""
+    before, after = model[start - 1], model[stop + 1]
+    if not (np.isfinite(before) and np.isfinite(after)):
+        return "no anchor"
+    weight = np.arange(1, stop - start + 2) / (stop - start + 2)
+    bridge = before + (after - before) * weight
+    inside = model[start : stop + 1]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        excess = float(np.nanmax(inside) - np.nanmax(bridge))
+    if not excess > confused:
+        return "agrees"
+    out[start : stop + 1] = np.fmin(bridge, inside) if how == "lower" else bridge
+    return "filled"
+
+
+def _far_swings(
+    angles: JointAngles,
+    values: np.ndarray,
+    knee: dict[int, int],
+    far: int,
+    windows: list[tuple[float, int, tuple[int, int]]],
+    stride: float,
+    config: FarLegConfig,
+) -> tuple[list[FilledSpan], list[str]]:
+    """In ``values``, the far knee in the window of each crossing where it swings and the model is confused:
+    the near knee's swing at the neighbouring near-swing crossings (aligned on them), scaled by one gain
+    and offset (the knees' spreads and means), meeting the far knee's anchors by a linear ramp. The
+    spans and the windows skipped."""
+    times = angles.times
+    near_knee, far_knee = angles.values[:, knee[-far]], angles.values[:, knee[far]]
+    name = f"{SIDES[0 if far == LEFT else 1]}_knee_flexion"
+    todo, notes = [], []
+    for crossing, swing, (start, stop) in windows:
+        if swing != far or start < 1 or stop > len(times) - 2:
+            continue
+        neighbours = [c for c, s, _ in windows if s == -far and abs(c - crossing) <= 0.75 * stride]
+        inside = _template(times, near_knee, crossing, neighbours, np.arange(start - 1, stop + 2))
+        if np.isnan(inside).any() or not np.isfinite(far_knee[[start - 1, stop + 1]]).all():
+            notes.append(f"crossing at {crossing:.3f} s: no clean near-leg swing or anchors for the {name}")
+            continue
+        todo.append((crossing, start, stop, inside))
+    # the two knees' whole courses, smoothed over a tenth of a stride so that noise does not count as range
+    tenth = max(1, int(round(0.1 * stride / float(np.median(np.diff(times))))))
+    smooth_near, smooth_far = _running_mean(near_knee, tenth), _running_mean(far_knee, tenth)
+    both = np.isfinite(smooth_near) & np.isfinite(smooth_far) & np.isfinite(near_knee) & np.isfinite(far_knee)
+    x, y = smooth_near[both], smooth_far[both]
+    if not todo or x.size < 8 or np.std(x) <= 0:
+        return [], notes + ([f"too few knee samples to scale the near-leg template ({x.size})"] if todo else [])
+    gain = float(np.clip(np.std(y) / np.std(x), 0.0, config.max_gain))
+    offset = float(np.mean(y) - gain * np.mean(x))
+    spans = []
+    for _, start, stop, inside in todo:
+        frames = np.arange(start - 1, stop + 2)
+        fill = gain * inside + offset
+        residual = far_knee[[start - 1, stop + 1]] - fill[[0, -1]]
+        weight = (times[frames] - times[start - 1]) / (times[stop + 1] - times[start - 1])
+        prior = (fill + residual[0] + (residual[1] - residual[0]) * weight)[1:-1]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            if not float(np.nanmax(prior) - np.nanmax(far_knee[start : stop + 1])) > config.confused_deg:
+                continue  # the model's far knee is not straighter than the prior: it saw the leg
+        values[start : stop + 1, knee[far]] = prior
+        spans.append(FilledSpan(name, "far-swing", start, stop, float(times[start]), float(times[stop]), gain))
+    return spans, notes
+
+
+def _running_mean(values: np.ndarray, frames: int) -> np.ndarray:
+    """Centred running mean over ``frames`` (made odd) of the finite samples; NaN where none is finite."""
+    half = frames // 2
+    if half < 1:
+        return values
+    known = np.isfinite(values)
+    kernel = np.ones(2 * half + 1)
+    total = np.convolve(np.where(known, values, 0.0), kernel, mode="same")
+    count = np.convolve(known.astype(float), kernel, mode="same")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(count > 0, total / count, np.nan)
+
+
+def _template(
+    times: np.ndarray, near_knee: np.ndarray, crossing: float, neighbours: list[float], index: np.ndarray
+) -> np.ndarray:
+    """The near knee at ``times[index]`` moved from ``crossing`` to each neighbouring crossing, averaged."""
+    if not neighbours:
+        return np.full(index.size, np.nan)
+    shifted = [np.interp(times[index] - crossing + c, times, near_knee, left=np.nan, right=np.nan) for c in neighbours]
+    with warnings.catch_warnings():  # a sample no neighbour covers stays NaN
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmean(np.stack(shifted), axis=0)
+
+
+__all__ = ["FarLegConfig", "FarLegReport", "FilledSpan", "fill_hidden_leg", "thigh_crossings"]

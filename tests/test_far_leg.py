@@ -1,0 +1,220 @@
+"""The gait-prior fill of the knee hidden at each crossing of the legs (hipkin_core.far_leg, on in the
+labelling driver): on the simulator's side views with the confusion measured on the sample clip added
+(at each crossing the stance leg drawn towards the swinging one, and the far swinging leg drawn
+towards the near stance leg, 60 % at the crossing tapering over ±6 frames = ±0.2 s) it lowers both
+knees' error; on exact keypoints it changes nothing; a braced far knee stays braced; a walker who
+does not walk is left alone; every fill is reported and lowers the label confidence."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hipkin_core.containers import JointAngles, Keypoints2D
+from hipkin_core.errors import ValidationError
+from hipkin_core.far_leg import LEFT, RIGHT, FarLegConfig, fill_hidden_leg, thigh_crossings
+from hipkin_core.label_confidence import ConfidenceRule, label_confidence, near_side
+from hipkin_core.leg_crossing import crossing_frames
+from hipkin_core.leg_identity import correct_leg_identity
+from hipkin_core.plugins import get_registry
+from hipkin_plugins.sensors.simulator.cameras import camera_for_view, error_model_for_view, simulate_keypoints2d
+
+REGISTRY = get_registry()
+KNEES = ("left_knee_flexion", "right_knee_flexion")
+FORCED = FarLegConfig(confused_deg=-180.0)  # every window re-estimated, whatever the model shows
+
+
+@pytest.fixture(scope="module")
+def walk():
+    """Seed 3 (not the study's 100), 12 s at 1 m/s, left side view: left near, right far."""
+    trial = REGISTRY.get("sensor", "simulated", protocol="1.0:12", seed=3).trial
+    camera = camera_for_view("left-side", trial.subject.height_m)
+    ideal = simulate_keypoints2d(trial.motion, camera, None, fps=30.0)
+    noisy = simulate_keypoints2d(trial.motion, camera, error_model_for_view("left-side"), fps=30.0, rng=10)
+    extractor = REGISTRY.get(
+        "angles", "sagittal-2d", facing=REGISTRY.get("angles", "sagittal-2d").resolve_facing(ideal)
+    )
+    savgol = REGISTRY.get("filter", "savgol", window_s=0.3)
+    return ideal, noisy, extractor, savgol
+
+
+def _confused(keypoints: Keypoints2D, ideal: Keypoints2D, far: str, strength: float = 0.6, half: int = 6):
+    """The sample clip's confusion at each true knee crossing: the stance leg's knee and ankle drawn towards
+    the swinging leg's, and where the far leg swings, its knee and ankle drawn towards the near stance leg."""
+    values, index, xy = keypoints.values.copy(), ideal.layout.index, ideal.xy
+    hips = (xy[:, index("left_hip")] + xy[:, index("right_hip")]) / 2
+    forward = np.sign(np.nanmedian(np.diff(xy[:, index("nose"), 0])) or 1.0)
+    for crossing in crossing_frames(ideal, (index("left_knee"), index("right_knee"))):
+        crossing = int(crossing)
+        if not half <= crossing < len(ideal) - half - 1:
+            continue
+        back = {s: -forward * (xy[crossing + 2, index(f"{s}_ankle"), 0] - hips[crossing + 2, 0]
+                               - xy[crossing - 2, index(f"{s}_ankle"), 0] + hips[crossing - 2, 0])
+                for s in ("left", "right")}  # fmt: skip
+        stance = max(back, key=lambda side: back[side])
+        swing = "right" if stance == "left" else "left"
+        drawn = [(stance, swing)] + ([(swing, stance)] if swing == far else [])
+        for frame in range(crossing - half + 1, crossing + half + 1):
+            weight = strength * (1 - abs(frame - crossing - 0.5) / (half + 0.5))
+            for who, towards in drawn:
+                for joint in ("knee", "ankle"):
+                    pull = xy[frame, index(f"{towards}_{joint}")] - xy[frame, index(f"{who}_{joint}")]
+                    values[frame, index(f"{who}_{joint}"), :2] += weight * pull
+    return Keypoints2D(values, keypoints.layout, fps=keypoints.fps, image_size=keypoints.image_size,
+                       times=keypoints.times)  # fmt: skip
+
+
+def _rmse(angles: JointAngles, truth: JointAngles, column: str) -> float:
+    return float(np.sqrt(np.nanmean((angles.column(column) - truth.column(column)) ** 2)))
+
+
+def test_lowers_both_knees_error_under_the_clips_confusion(walk):
+    ideal, noisy, extractor, savgol = walk
+    truth = savgol.apply(extractor.extract(ideal))
+    keypoints, _ = correct_leg_identity(_confused(noisy, ideal, far="right"))
+    angles = extractor.extract(keypoints)
+    near, _ = near_side(keypoints)
+    assert (near == LEFT).mean() > 0.9, "the error model scores the far (right) side lower"
+    filled, report = fill_hidden_leg(angles, near)
+    assert report.far_side == "right" and 0.9 < report.stride_s < 1.3
+    for column in KNEES:
+        before, after = _rmse(savgol.apply(angles), truth, column), _rmse(savgol.apply(filled), truth, column)
+        assert after < before - 0.5, f"{column}: {before:.2f} -> {after:.2f} deg"
+    roles = {(span.column, span.role) for span in report.filled}
+    assert {("left_knee_flexion", "stance-bridge"), ("right_knee_flexion", "far-swing")} <= roles
+    assert ("left_knee_flexion", "far-swing") not in roles, "the near swing knee is in front: kept"
+
+
+def test_changes_nothing_on_exact_keypoints_and_little_on_the_simulators_noise(walk):
+    ideal, noisy, extractor, savgol = walk
+    angles = extractor.extract(ideal)
+    filled, report = fill_hidden_leg(angles, LEFT)
+    assert report.crossings_s and report.filled == ()
+    np.testing.assert_array_equal(filled.values, angles.values)
+    truth = savgol.apply(angles)
+    plain = extractor.extract(correct_leg_identity(noisy)[0])
+    near, _ = near_side(noisy)
+    for column in KNEES:
+        assert (
+            _rmse(savgol.apply(fill_hidden_leg(plain, near)[0]), truth, column)
+            < _rmse(savgol.apply(plain), truth, column) + 1.0
+        )
+
+
+def _braced(angles: JointAngles, far: str, range_deg: float) -> JointAngles:
+    """``angles`` with the ``far`` knee stiffened to ``range_deg`` (its own course, scaled about its minimum)."""
+    values = np.array(angles.values)
+    k = angles.columns.index(f"{far}_knee_flexion")
+    knee = values[:, k]
+    values[:, k] = 5.0 + (knee - np.nanmin(knee)) * range_deg / np.ptp(knee)
+    return angles.replace(values=values)
+
+
+def test_a_braced_far_knee_stays_braced(walk):
+    ideal, _, extractor, _ = walk
+    braced = _braced(extractor.extract(ideal), "right", 15.0)
+    filled, report = fill_hidden_leg(braced, LEFT, FORCED)  # re-estimated even where the model agrees
+    far_swings = [span for span in report.filled if span.role == "far-swing"]
+    assert len(far_swings) >= 5 and all(span.gain < 0.5 for span in far_swings)
+    knee = filled.column("right_knee_flexion")
+    assert np.ptp(knee) < 18.0, f"the braced far knee now spans {np.ptp(knee):.1f} deg"
+    assert np.nanmax(np.abs(knee - braced.column("right_knee_flexion"))) < 5.0
+    assert np.ptp(filled.column("left_knee_flexion")) > 50.0  # the near knee keeps its swing
+
+
+def test_fills_only_the_far_swing_with_a_near_side_and_none_without_one(walk):
+    ideal, _, extractor, _ = walk
+    angles = extractor.extract(ideal)
+    _, left_near = fill_hidden_leg(angles, LEFT, FORCED)
+    _, right_near = fill_hidden_leg(angles, np.full(len(angles), RIGHT), FORCED)
+    _, unknown = fill_hidden_leg(angles, 0, FORCED)
+    assert {s.column for s in left_near.filled if s.role == "far-swing"} == {"right_knee_flexion"}
+    assert {s.column for s in right_near.filled if s.role == "far-swing"} == {"left_knee_flexion"}
+    assert unknown.far_side is None and {s.role for s in unknown.filled} == {"stance-bridge"}
+
+
+def test_thigh_crossings_alternate_and_jitter_counts_once(walk):
+    ideal, _, extractor, _ = walk
+    angles = extractor.extract(ideal)
+    crossings = thigh_crossings(angles, margin_deg=10.0)
+    sides = [side for _, side in crossings]
+    assert all(a != b for a, b in zip(sides[:-1], sides[1:])), "walking: the swing leg alternates"
+    times = np.array([t for t, _ in crossings])
+    values = np.array(angles.values)
+    rng = np.random.default_rng(0)
+    values[:, :2] += rng.normal(0.0, 2.0, (len(angles), 2))  # hip jitter about each crossing
+    jittered = thigh_crossings(angles.replace(values=values), margin_deg=10.0)
+    assert len(jittered) == len(crossings)
+    np.testing.assert_allclose([t for t, _ in jittered], times, atol=0.05)
+
+
+def test_standing_and_short_or_incomplete_input_are_left_alone(walk):
+    ideal, _, extractor, _ = walk
+    angles = extractor.extract(ideal)
+    rng = np.random.default_rng(1)
+    standing = angles.replace(values=10.0 + rng.normal(0.0, 1.0, angles.values.shape))
+    same, report = fill_hidden_leg(standing, LEFT)
+    assert same is standing and "not taken for walking" in report.skipped[0]
+    assert fill_hidden_leg(angles, LEFT, FarLegConfig(enabled=False))[1].skipped == ("disabled",)
+    knees_only = JointAngles(angles.values[:, 2:], times=angles.times, columns=KNEES)
+    assert "needs columns" in fill_hidden_leg(knees_only, LEFT)[1].skipped[0]
+
+
+def test_every_fill_is_reported_and_lowers_the_confidence(walk):
+    ideal, noisy, extractor, _ = walk
+    keypoints, _ = correct_leg_identity(_confused(noisy, ideal, far="right"))
+    angles = extractor.extract(keypoints)
+    filled, report = fill_hidden_leg(angles, near_side(keypoints)[0])
+    masks = report.masks(filled)
+    changed = ~((filled.values == angles.values) | (np.isnan(filled.values) & np.isnan(angles.values)))
+    for k, column in enumerate(angles.columns):
+        mask = masks.get(column, np.zeros(len(angles), dtype=bool))
+        assert not (changed[:, k] & ~mask).any(), f"{column}: changed outside the reported spans"
+    assert report.frames_filled == sum(int(m.sum()) for m in masks.values())
+    record = report.record()
+    assert record["far_side"] == "right" and record["frames_filled"] == report.frames_filled
+    assert {"column", "role", "start_frame", "stop_frame", "start_s", "stop_s"} <= set(record["filled"][0])
+    plain = label_confidence(keypoints, columns=angles.columns)
+    lowered = label_confidence(keypoints, columns=angles.columns, filled=masks, rule=ConfidenceRule(filled_factor=0.5))
+    column = report.filled[0].column
+    frame = report.filled[0].start_frame
+    k = angles.columns.index(column)
+    assert lowered.values[frame, k] == pytest.approx(0.5 * plain.values[frame, k])
+    untouched = ~masks[column]
+    np.testing.assert_allclose(lowered.values[untouched, k], plain.values[untouched, k])
+    with pytest.raises(ValidationError, match=r"label_confidence.filled\['left_knee_flexion'\]"):
+        label_confidence(keypoints, columns=angles.columns, filled={"left_knee_flexion": masks[column][:5]})
+
+
+def test_the_driver_fills_reports_and_can_be_switched_off():
+    """``LabellingChain`` runs the fill after the angle extractor, before the filter; provenance
+    ``far_leg``, ``VideoLabels.far_leg`` and a warning say what it did; ``far_leg.enabled=False`` skips it."""
+    import warnings
+
+    from hipkin_core.labelling import LabellingChain, LabellingConfig, LegSwapWarning
+    from tests.fake_vision import BlobDetector, ColourDotPose, walking_video
+
+    video, _, _ = walking_video()
+    stages = {
+        "detector": BlobDetector(),
+        "tracker": REGISTRY.get("tracker", "iou"),
+        "pose2d": ColourDotPose(),
+        "angles": REGISTRY.get("angles", "sagittal-2d"),
+    }
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        labels = LabellingChain(**stages, far_leg=FORCED).run(video)
+    assert labels.far_leg is not None and labels.far_leg.filled
+    assert labels.provenance["far_leg"]["frames_filled"] == labels.far_leg.frames_filled
+    assert any(issubclass(w.category, LegSwapWarning) and "gait prior" in str(w.message) for w in caught)
+    mask = labels.far_leg.masks(labels.angles)[labels.far_leg.filled[0].column]
+    assert not np.array_equal(labels.angles.column(labels.far_leg.filled[0].column)[mask],
+                              labels.unfiltered.column(labels.far_leg.filled[0].column)[mask])  # fmt: skip
+    off = LabellingChain(**stages, far_leg=FarLegConfig(enabled=False)).run(video)
+    assert off.far_leg is None and "far_leg" not in off.provenance
+    config = LabellingConfig.model_validate(
+        {"detector": "yolov8", "pose2d": "yolo-pose", "far_leg": {"enabled": False}}
+    )
+    assert config.far_leg.enabled is False and LabellingConfig(detector="yolov8", pose2d="yolo-pose").far_leg.enabled
+    with pytest.raises(ValidationError, match="LabellingChain.far_leg"):
+        LabellingChain(**stages, far_leg={"enabled": False})
