@@ -1,24 +1,22 @@
-"""``hipkin experiment paper``: the whole personalisation study on simulated data.
+"""``hipkin experiment paper``: the whole personalisation study on simulated data (docs/experiments.md).
 
-For every subject held out in turn (leave-one-subject-out, ≥ 5 subjects from a seed the models never
-saw): AB→AB, AB→SK, SK→SK and AB+SK→SK on the validation profile, per joint and speed interval; then
-the SK-ratio sweep (SK model vs AB+SK model as the labelled fraction grows). Writes ``results.md``,
-``results.csv``, ``ratio_sweep.csv`` and the figures (RMSE per joint, per speed interval, traces,
-ratio sweep) — the analogues of the paper's Fig. 4c, 5b, 5c and 6. ``--strategies`` compares the
-transfer adapter's strategies (an ``AB+SK→SK (strategy)`` row each). The work is three rounds of
-tasks on an executor (``--executor local|ray``, docs/cluster.md). The estimators, the adapter and the
-simulated data come from the registry by name (see :mod:`.personalisation`).
+For every subject held out in turn (≥ 5 subjects from a seed the models never saw): AB→AB, AB→SK,
+SK→SK and AB+SK→SK on the validation profile, per joint and speed interval; the ratio sweep and the
+cycles-per-speed sweep (SK model vs AB+SK model as the labelled cycles grow); adaptation time; the
+paper's findings judged from the numbers (:mod:`.paper_report`). ``--strategies`` compares the transfer
+adapter's strategies (an ``AB+SK→SK (strategy)`` row each), ``--preset`` picks the vision label path and
+``--base`` the AB model (:mod:`.paper_options`). The figures are the analogues of the paper's Fig. 4c,
+5b, 5c and 6. The work is three rounds of tasks on an executor (``--executor local|ray``,
+docs/cluster.md). The estimators, the adapter and the simulated data come from the registry by name
+(see :mod:`.personalisation`).
 """
 
 from __future__ import annotations
 
-import csv
 import time
-from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
-import numpy as np
 import typer
 from rich.console import Console
 
@@ -31,7 +29,6 @@ from hipkin_plugins.experiments.paper_options import (
     LOSO,
     STRATEGIES,
     check_strategies,
-    describe_label_path,
     label_path,
     load_base,
     parse_cycles,
@@ -79,17 +76,14 @@ def run_paper_experiment(
     ``ratios``: the ratio sweep; ``cycles_per_speed``: the cycles-per-speed sweep (N whole labelled cycles
     of every speed); points whose labelled cycles coincide are one task. ``preset``: the vision label
     path (:mod:`.paper_options`); ``base``: ``loso`` or the AB model (file, packaged name or estimator)."""
-    from hipkin_core.evaluation import write_report
     from hipkin_core.executor import LocalExecutor, Task, TaskProgress, resources_of
     from hipkin_core.plugins import get_registry
-    from hipkin_plugins.experiments.paper_report import cost_lines, findings, plot_sweep, reduction_lines
+    from hipkin_plugins.experiments.paper_points import StudyPoints
+    from hipkin_plugins.experiments.paper_report import write_results
     from hipkin_plugins.experiments.personalisation import (
-        PAIRINGS,
         CyclesPerSpeed,
         StageFactory,
         choose_small_set,
-        concatenate,
-        merge,
         prepare_subject,
         require_stages,
     )
@@ -147,60 +141,13 @@ def run_paper_experiment(
     keys = [(key, s) for key in sets for s in strategies]
     done = fan_out([_point_task(*sets[key], s, people, sk_tcn, adapters, strategies[0], resources) for key, s in keys],
                    "folds × labelled sets × strategies")  # fmt: skip
-    results = dict(zip(keys, done))
-
-    def point(person: Any, amount: Any, strategy: str = strategies[0]) -> Any:
-        return results[(person.subject, smalls[person.subject, amount].key), strategy]
-
-    def sweep_rows(values: Sequence, x_key: str) -> list[dict]:
-        return [_sweep_row(person, value, x_key, point, smalls, strategies) for value in values for person in people]
-
-    folds = [point(p, ratio) for p in people]
-    merged = merge(folds)
-    others = [concatenate([point(p, ratio, s).evaluation for p in people], _pairing(s)) for s in strategies[1:]]
-    write_report([*(merged[p] for p in PAIRINGS), *others], out, title="hipkin personalisation study (simulated)")
-    sweep = sweep_rows(ratios, "ratio_requested")
-    _write_csv(sweep, out / "ratio_sweep.csv")
-    plot_sweep(sweep, "ratio_requested", "SK-to-AB ratio of labelled samples (%)", out / "ratio_sweep.png", scale=100)
-    cycles = sweep_rows([CyclesPerSpeed(n) for n in cycles_per_speed], "cycles_per_speed")
-    if cycles:
-        _write_csv(cycles, out / "cycles_sweep.csv")
-        plot_sweep(cycles, "cycles_per_speed", "labelled cycles per speed", out / "cycles_sweep.png")
-    costs = [
-        (f"adaptation, {strategies[0]}", [f.seconds["adapt"] for f in folds], [f.adaptation_epochs for f in folds]),
-        *((f"adaptation, {s}", [point(p, ratio, s).seconds for p in people],
-           [point(p, ratio, s).epochs for p in people]) for s in strategies[1:]),
-        ("SK model (trained from scratch)", [f.seconds["train SK"] for f in folds], [None] * len(folds)),
-        *([("AB model (per fold)", ab_seconds, [None] * len(ab_seconds))] if ab_seconds else []),
-    ]  # fmt: skip
-    setup = _setup_lines(
-        subjects=subjects, seed=seed, view=view, preset=preset, path=path, people=people, folds=folds, ratio=ratio,
-        base=base, epochs=epochs, protocols=protocols, strategies=strategies,
-    )  # fmt: skip
-    lines = [
-        (out / "summary.md").read_text(),
-        *setup,
-        "",
-        "## RMSE reduction on SK subjects (AB+SK vs AB and vs SK, per strategy)",
-        "",
-        *reduction_lines([merged["AB+SK→SK"], *others], merged["AB→SK"], merged["SK→SK"]),
-        "",
-        f"## Adaptation time (at ratio {ratio:g}, mean ± SD over subjects)",
-        "",
-        *cost_lines(costs),
-        *_sweep_section("Ratio sweep", sweep, "ratio_requested", "ratio", "ratio_sweep", strategies, smalls),
-        *_sweep_section(
-            "Cycles-per-speed sweep", cycles, "cycles_per_speed", "cycles per speed", "cycles_sweep", strategies, smalls
-        ),
-        "",
-        "## The paper's findings",
-        "",
-        f"Judged on the main comparison (ratio {ratio:g}) and the ratio sweep; each line gives the numbers it "
-        "rests on.",
-        "",
-        *(f.line() for f in findings(merged, sweep, others=others)),
-        f"\nElapsed: {time.perf_counter() - started:.0f} s.",
-    ]
+    points = StudyPoints(people, smalls, dict(zip(keys, done)), strategies)
+    setup = {
+        "subjects": subjects, "seed": seed, "view": view, "preset": preset, "path": path, "ratio": ratio,
+        "base": base, "epochs": epochs, "protocols": protocols, "ab_seconds": ab_seconds,
+    }  # fmt: skip
+    lines = write_results(out, points, ratio, ratios, [CyclesPerSpeed(n) for n in cycles_per_speed], setup)
+    lines.append(f"\nElapsed: {time.perf_counter() - started:.0f} s.")
     (out / "results.md").write_text("\n".join(lines) + "\n")
     return out / "results.md"
 
@@ -220,93 +167,6 @@ def _amount_name(amount: Any) -> str:
     return f"ratio {amount:g}" if count is None else f"{count} cycles per speed"
 
 
-def _sweep_row(
-    person: Any, amount: Any, x_key: str, point: Callable, smalls: dict, strategies: tuple[str, ...]
-) -> dict[str, Any]:
-    """One subject × sweep point: what was labelled and the RMSE (deg, mean over the angles) per model."""
-    from hipkin_plugins.experiments.paper_report import SK_PAIRINGS
-
-    result, small = point(person, amount), smalls[person.subject, amount]
-    per_speed = list(small.cycles_by_speed().values()) or [0]
-    return {
-        "subject": person.subject,
-        x_key: getattr(amount, "count", amount),
-        "ratio": result.ratio,
-        "labelled_samples": result.labelled_samples,
-        "cycles_per_speed_min": min(per_speed),
-        "cycles_per_speed_max": max(per_speed),
-        "label_rmse_deg": float(np.nanmean(result.label_rmse)),
-        **{f"{p}_rmse_deg": float(np.nanmean(result.evaluations[p].scores[0].rmse)) for p in SK_PAIRINGS},
-        **{
-            f"{_pairing(s)}_rmse_deg": float(np.nanmean(point(person, amount, s).evaluation.scores[0].rmse))
-            for s in strategies[1:]
-        },
-    }
-
-
-def _write_csv(rows: list[dict], path: Path) -> None:
-    with open(path, "w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-
-
-def _sweep_section(
-    title: str, rows: list[dict], x_key: str, x_name: str, stem: str, strategies: tuple[str, ...], smalls: dict
-) -> list[str]:
-    """A sweep's table (mean ± SD over subjects), its files and the requests it could not meet."""
-    from hipkin_plugins.experiments.paper_report import SK_PAIRINGS, sweep_table
-
-    if not rows:
-        return []
-    models = [*SK_PAIRINGS, *(_pairing(s) for s in strategies[1:])]
-    lines = ["", f"## {title} (RMSE deg, mean ± SD over subjects; `{stem}.csv`, `{stem}.png`)", ""]
-    lines += sweep_table(rows, x_key, x_name, models)
-    asked = {r[x_key] for r in rows}
-    notes = {
-        note: None
-        for (_, amount), small in smalls.items()
-        if getattr(amount, "count", amount) in asked and isinstance(amount, float) == (x_key == "ratio_requested")
-        for note in small.notes
-    }
-    if notes:
-        lines += ["", "Requests that could not be met as asked:", "", *(f"- {n}" for n in notes)]
-    return lines
-
-
-def _setup_lines(
-    *, subjects: int, seed: int, view: str, preset: str, path: dict, people: list, folds: list, ratio: float,
-    base: Any, epochs: int, protocols: tuple[str, str], strategies: tuple[str, ...],
-) -> list[str]:  # fmt: skip
-    """What the study ran: subjects, protocols, the base model, the label path, the labelled cycles."""
-    label = np.nanmean([np.nanmean(f.label_rmse) for f in folds])
-    if isinstance(base, str) and base == LOSO:
-        others = f"{subjects - 1} subject" + ("s" if subjects > 2 else "")
-        ab = f"trained per fold on the AB training walks of the other {others} (leave-one-subject-out)"
-    else:
-        name = base if isinstance(base, str) else type(base).__name__
-        ab = f"the given model {name} for every fold (no AB training; AB→AB and AB→SK are its scores)"
-    notes = list(dict.fromkeys(n for p in people for n in p.label_notes))
-    return [
-        "## The study",
-        "",
-        f"- Subjects: {subjects} simulated (seed {seed}), one fold per held-out subject; protocols: {protocols[0]} "
-        f"(training), {protocols[1]} (scoring); TCNs up to {epochs} epochs with early stopping.",
-        f"- AB model: {ab}.",
-        f"- Vision labels of the SK training walk from the {view} view, {describe_label_path(preset, path)}; "
-        f"label RMSE {label:.2f}° on the labelled cycles at ratio {ratio:g}.",
-        *(f"  - label path note: {n}" for n in notes),
-        f"- Labelled cycles: whole cycles per constant speed (right thigh, spread over each speed); SK-to-AB "
-        f"ratio {ratio} of the main comparison = labelled samples ÷ one subject's AB training samples.",
-        f"- Adaptation strategy of the AB+SK model: {strategies[0]}"
-        + (f"; also compared: {', '.join(strategies[1:])}." if strategies[1:] else "."),
-    ]
-
-
-def _pairing(strategy: str) -> str:
-    return f"AB+SK→SK ({strategy})"
-
-
 def _point_task(
     person: Any,
     ab_model: Any,
@@ -322,6 +182,7 @@ def _point_task(
     """The task of one fold × labelled set × strategy: the whole point for the main strategy, only the
     adapted model for the others."""  # fmt: skip
     from hipkin_core.executor import Task
+    from hipkin_plugins.experiments.paper_points import pairing
     from hipkin_plugins.experiments.personalisation import prepared_adaptation, prepared_point
 
     replay = [p.ab_train for p in people if p.subject != person.subject] if strategy == "replay" else None
@@ -329,7 +190,7 @@ def _point_task(
     if strategy == main:
         arguments: tuple = (person, small, ab_model, sk_tcn, adapters[strategy], replay)
         return Task(prepared_point, arguments, name=name, resources=resources)
-    arguments = (person, small, ab_model, adapters[strategy], _pairing(strategy), replay)
+    arguments = (person, small, ab_model, adapters[strategy], pairing(strategy), replay)
     return Task(prepared_adaptation, arguments, name=name, resources=resources)
 
 

@@ -1,6 +1,7 @@
-"""The text and figures of ``hipkin experiment paper`` beyond the evaluation report: the reductions next
-to the paper's, adaptation time, the ratio and cycles-per-speed sweeps, and the paper's findings, each
-judged "reproduced" or "not reproduced" from the numbers by a small function of them (:func:`findings`).
+"""The files of ``hipkin experiment paper`` (:func:`write_results`): the evaluation report of the main
+comparison, and beyond it the reductions next to the paper's, adaptation time, the ratio and
+cycles-per-speed sweeps, and the paper's findings, each judged "reproduced" or "not reproduced" from the
+numbers by a small function of them (:func:`findings`).
 
 Every number here is a mean over subjects (leave-one-subject-out: one held-out subject per fold), ± the
 SD over subjects where one is given; an RMSE of a subject is its mean over the four angles.
@@ -11,16 +12,18 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from hipkin_core.evaluation import Evaluation
-from hipkin_plugins.experiments.personalisation import improvement
+from hipkin_plugins.experiments.paper_options import LOSO, describe_label_path
+from hipkin_plugins.experiments.paper_points import SK_PAIRINGS, StudyPoints, pairing, write_csv
+from hipkin_plugins.experiments.personalisation import PAIRINGS, concatenate, improvement, merge
 
 #: The paper's RMSE reductions of the AB+SK model on SK subjects: vs the AB model, vs the SK model (%).
 PAPER_VS_AB = 9.7
 PAPER_VS_SK = 19.9
-SK_PAIRINGS = ("AB→SK", "SK→SK", "AB+SK→SK")
 
 
 def pm(values: Sequence[float], digits: int = 2) -> str:
@@ -222,3 +225,99 @@ def findings(
 
 def _mean(evaluation: Evaluation) -> float:
     return float(np.mean(list(subject_means(evaluation).values())))
+
+
+def write_results(
+    out: Path, points: StudyPoints, ratio: float, ratios: Sequence[float], cycles: Sequence, setup: dict[str, Any]
+) -> list[str]:
+    """Write the evaluation report of the main comparison (``ratio``), the sweeps' CSVs and figures, and
+    return the lines of results.md (``setup``: the study's parameters, for :func:`setup_lines`)."""
+    from hipkin_core.evaluation import write_report
+
+    people, strategies = points.people, points.strategies
+    folds = [points.of(p, ratio) for p in people]
+    merged = merge(folds)
+    others = [concatenate([points.of(p, ratio, s).evaluation for p in people], pairing(s)) for s in strategies[1:]]
+    write_report([*(merged[p] for p in PAIRINGS), *others], out, title="hipkin personalisation study (simulated)")
+    sweeps = []
+    for title, amounts, x_key, x_name, stem, x_label, scale in (
+        ("Ratio sweep", ratios, "ratio_requested", "ratio", "ratio_sweep", "SK-to-AB ratio of labelled samples (%)",
+         100.0),
+        ("Cycles-per-speed sweep", cycles, "cycles_per_speed", "cycles per speed", "cycles_sweep",
+         "labelled cycles per speed", 1.0),
+    ):  # fmt: skip
+        rows = points.sweep(amounts, x_key)
+        if rows:
+            write_csv(rows, out / f"{stem}.csv")
+            plot_sweep(rows, x_key, x_label, out / f"{stem}.png", scale=scale)
+            sweeps += sweep_section(title, rows, x_key, x_name, stem, strategies, points.notes(amounts))
+    costs = [
+        (f"adaptation, {strategies[0]}", [f.seconds["adapt"] for f in folds], [f.adaptation_epochs for f in folds]),
+        *((f"adaptation, {s}", [points.of(p, ratio, s).seconds for p in people],
+           [points.of(p, ratio, s).epochs for p in people]) for s in strategies[1:]),
+        ("SK model (trained from scratch)", [f.seconds["train SK"] for f in folds], [None] * len(folds)),
+        *([("AB model (per fold)", setup["ab_seconds"], [None] * len(setup["ab_seconds"]))]
+          if setup["ab_seconds"] else []),
+    ]  # fmt: skip
+    ratio_rows = points.sweep(ratios, "ratio_requested")
+    return [
+        (out / "summary.md").read_text(),
+        *setup_lines(setup, people, folds, strategies),
+        "",
+        "## RMSE reduction on SK subjects (AB+SK vs AB and vs SK, per strategy)",
+        "",
+        *reduction_lines([merged["AB+SK→SK"], *others], merged["AB→SK"], merged["SK→SK"]),
+        "",
+        f"## Adaptation time (at ratio {ratio:g}, mean ± SD over subjects)",
+        "",
+        *cost_lines(costs),
+        *sweeps,
+        "",
+        "## The paper's findings",
+        "",
+        f"Judged on the main comparison (ratio {ratio:g}) and the ratio sweep; each line gives the numbers it "
+        "rests on.",
+        "",
+        *(f.line() for f in findings(merged, ratio_rows, others=others)),
+    ]
+
+
+def sweep_section(
+    title: str, rows: list[dict], x_key: str, x_name: str, stem: str, strategies: Sequence[str], notes: list[str]
+) -> list[str]:
+    """A sweep's table (mean ± SD over subjects), its files and the requests it could not meet (``notes``)."""
+    models = [*SK_PAIRINGS, *(pairing(s) for s in strategies[1:])]
+    lines = ["", f"## {title} (RMSE deg, mean ± SD over subjects; `{stem}.csv`, `{stem}.png`)", ""]
+    lines += sweep_table(rows, x_key, x_name, models)
+    if notes:
+        lines += ["", "Requests that could not be met as asked:", "", *(f"- {n}" for n in notes)]
+    return lines
+
+
+def setup_lines(setup: dict[str, Any], people: Sequence, folds: Sequence, strategies: Sequence[str]) -> list[str]:
+    """What the study ran: subjects, protocols, the base model, the label path, the labelled cycles."""
+    subjects, base, ratio, protocols = setup["subjects"], setup["base"], setup["ratio"], setup["protocols"]
+    label = np.nanmean([np.nanmean(f.label_rmse) for f in folds])
+    if isinstance(base, str) and base == LOSO:
+        others = f"{subjects - 1} subject" + ("s" if subjects > 2 else "")
+        ab = f"trained per fold on the AB training walks of the other {others} (leave-one-subject-out)"
+    else:
+        name = base if isinstance(base, str) else type(base).__name__
+        ab = f"the given model {name} for every fold (no AB training; AB→AB and AB→SK are its scores)"
+    notes = list(dict.fromkeys(n for p in people for n in p.label_notes))
+    return [
+        "## The study",
+        "",
+        f"- Subjects: {subjects} simulated (seed {setup['seed']}), one fold per held-out subject; protocols: "
+        f"{protocols[0]} (training), {protocols[1]} (scoring); TCNs up to {setup['epochs']} epochs with early "
+        "stopping.",
+        f"- AB model: {ab}.",
+        f"- Vision labels of the SK training walk from the {setup['view']} view, "
+        f"{describe_label_path(setup['preset'], setup['path'])}; label RMSE {label:.2f}° on the labelled cycles "
+        f"at ratio {ratio:g}.",
+        *(f"  - label path note: {n}" for n in notes),
+        f"- Labelled cycles: whole cycles per constant speed (right thigh, spread over each speed); SK-to-AB "
+        f"ratio {ratio:g} of the main comparison = labelled samples ÷ one subject's AB training samples.",
+        f"- Adaptation strategy of the AB+SK model: {strategies[0]}"
+        + (f"; also compared: {', '.join(strategies[1:])}." if strategies[1:] else "."),
+    ]
