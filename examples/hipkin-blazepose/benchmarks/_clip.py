@@ -53,8 +53,21 @@ def subject_track(video: VideoFile, batch: int = 16) -> BoxTrack:
     return tracker.track(detections)
 
 
+def bridged(times: np.ndarray, values: np.ndarray, longest_s: float = 0.1) -> np.ndarray:
+    """``values`` with each interior gap of at most ``longest_s`` (last sample before it to first after it)
+    filled linearly (as tests/test_sample_clip.py: ``blazepose-3d``'s dropped frames are 1-2 frames long)."""
+    out, missing = values.copy(), ~np.isfinite(values)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], missing.astype(np.int8), [0]])))
+    for start, stop in zip(edges[::2], edges[1::2]):
+        if start > 0 and stop < len(values) and times[stop] - times[start - 1] <= longest_s + 1e-6:
+            out[start:stop] = np.interp(times[start:stop], times[[start - 1, stop]], values[[start - 1, stop]])
+    return out
+
+
 def stride_peaks(times: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Knee swing peaks as hipkin's real-clip tests find them: prominence 15 deg, at least 0.4 s apart."""
+    """Knee swing peaks as hipkin's real-clip tests find them: prominence 15 deg, at least 0.4 s apart; short
+    interior gaps bridged first (:func:`bridged`), longer ones and the ends are troughs, never peaks."""
+    values = bridged(times, values)
     filled = np.where(np.isfinite(values), values, np.nanmin(values))
     peaks, _ = find_peaks(filled, prominence=15.0, distance=int(0.4 / np.median(np.diff(times))))
     return times[peaks], values[peaks]
