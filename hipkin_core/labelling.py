@@ -656,7 +656,8 @@ class LabellingChain(PerViewChain):
         filled, report = fill_hidden_leg(angles, near if near is not None and len(near) else None, self.far_leg)
         if report.filled:
             what = (
-                f"the knee hidden at {len(report.crossings_s)} leg crossings was re-estimated from a gait prior "
+                f"the knee hidden at {len({span.start_frame for span in report.filled})} of "
+                f"{len(report.crossings_s)} leg crossings was re-estimated from a gait prior "
                 f"({report.frames_filled} samples; far side {report.far_side or 'unknown'})"
             )
             warnings.warn(

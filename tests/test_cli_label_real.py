@@ -6,23 +6,33 @@ walking across a side view (and a man standing on a utility box). Kept out of te
 so that file stays fast.
 
 The chain: the default preset (yolov8 + yolo-pose with the shipped YOLO11n-pose weights → leg identity
-by continuity → sagittal-2d → savgol over 0.3 s) with ``--set pose2d.flip_test=true`` — the flip test
-the preset is to take (docs/label.md); until it does, the test sets it, and with it in the preset the
-``--set`` changes nothing.
+by continuity → sagittal-2d → the hidden-leg fill at crossings (hipkin_core.far_leg) → savgol over
+0.3 s) with ``--set pose2d.flip_test=true`` — the flip test is in the preset, so the ``--set`` changes
+nothing.
 
 The walking criteria of issue 13 (knee peaks of 40–75 deg per stride, left/right alternation near
 half a cycle apart, no frame-to-frame jump over 15 deg after filtering) are asserted as they are.
 Measured on this clip (docs/label.md, "How good is the offline default?"): the largest jumps are
-14.5/14.1 deg (16.5 without the flip test), so that criterion passes. The other two do not: knee peaks
-36.9–67.2 deg (36.9 at 1.5 s, as the walker comes out from behind a tree; the far, right knee's swing
-peaks 39–43 deg), and both knees peak every ~0.57 s, once per step. Not left/right swaps (continuity
-finds 3 swapped frames): at each crossing of the legs YOLO11n-pose draws the hidden far leg on or
-towards the near one — a false peak on the far knee while it stands (38–54 deg), a too straight far
-knee while it swings behind the near one — and the near stance knee takes false peaks too. The
-optional crossing repair (leg identity, off by default) lowers the false peaks but does not meet the
-criteria at its default window. Those two tests are strict expected failures with the measured
-numbers, so a chain that fixes them turns them into failures to be un-marked. The alternative offline
-chain (the shipped sim lifter → paper-3d) is worse here: knee peaks of ~15 deg.
+14.5/13.0 deg, so that criterion passes. The other two do not. Why: at each crossing of the legs
+YOLO11n-pose draws the legs towards each other (not left/right swaps: continuity finds 3 swapped
+frames) — a false peak on the stance knee, a too straight far (right) knee while it swings behind
+the near one. The hidden-leg fill removes most false stance peaks (the right knee's at 2.33, 3.57,
+4.8 and 6.03 s, the left's at 3.0 s; 4.07 s: 40.5 → 26.9 deg), which left the knees peaking every
+~0.57 s before; what is left:
+
+* knee peaks 26.9–67.2 deg: 36.9 at 1.47 s as the walker comes out from behind a tree (her ankles
+  scored 0.4–0.56 there), 26.9 at 4.03 s (the rest of a false stance peak), and the far knee's swing
+  peaks 39.4–43.2 deg — the fill's near-leg prior puts them only ~5 deg higher, under its 12 deg
+  "confused" gate (chosen on the simulator so that exact keypoints are left alone), so they are kept;
+* left peaks at phases 0.65 0.65 0.62 0.77 0.54 0.96 0.38 0 of a 0.87 s period: the false stance peak
+  at 5.27 s (43.8 deg; the model's confusion starts before the window around the thighs' crossing at
+  5.42 s), the emerging walker at 1.47 s, and both knees peaking in the last frame (6.53 s) as the
+  walker leaves the picture (her box touches the border: the model draws the cut-off front leg on the
+  other one).
+
+Those two tests are strict expected failures with these numbers, so a chain that fixes them turns them
+into failures to be un-marked. The alternative offline chain (the shipped sim lifter → paper-3d) is
+worse here: knee peaks of ~15 deg.
 """
 
 from __future__ import annotations
@@ -92,6 +102,8 @@ def test_the_default_chain_runs_offline_and_writes_every_output(labelled):
                       "filter": "savgol"}  # fmt: skip
     assert provenance["meaningful"] is True and provenance["substituted"] == []
     assert provenance["leg_identity"]["method"] == "continuity"
+    far_leg = provenance["far_leg"]  # the hidden-leg fill: a side view of a walk, the right leg far
+    assert far_leg["far_side"] == "right" and 1.0 < far_leg["stride_s"] < 1.4 and far_leg["filled"]
     params = {s["role"]: s["params"] for s in provenance["stages"]}
     assert params["filter"]["window_s"] == 0.3 and params["pose2d"]["flip_test"] is True
     assert all(len(w["sha256"]) == 64 for w in provenance["weights"])
@@ -102,7 +114,10 @@ def test_the_default_chain_runs_offline_and_writes_every_output(labelled):
         assert len(stride_peaks(times, values)[0]) >= 4, f"the {side} knee shows no strides"
 
 
-@pytest.mark.xfail(strict=True, reason=f"knee peaks 36.9–67.2 deg (far-knee swing peaks 39–43), {MEASURED}")
+@pytest.mark.xfail(
+    strict=True,
+    reason=f"knee peaks 26.9–67.2 deg (emerging walker 36.9, far-knee swing peaks 39.4–43.2), {MEASURED}",
+)
 def test_knee_peaks_are_40_to_75_degrees_per_stride(labelled):
     _, rows = labelled
     for side in ("left", "right"):
@@ -112,7 +127,7 @@ def test_knee_peaks_are_40_to_75_degrees_per_stride(labelled):
 
 @pytest.mark.xfail(
     strict=True,
-    reason=f"both knees peak every ~0.57 s (the far leg drawn on the near one as they cross), {MEASURED}",
+    reason=f"period 0.87 s, left phases 0.38–0.96 (a false stance peak at 5.27 s and the clip's edges), {MEASURED}",
 )
 def test_left_and_right_knees_alternate_half_a_cycle_apart(labelled):
     _, rows = labelled
