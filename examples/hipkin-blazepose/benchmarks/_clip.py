@@ -16,6 +16,8 @@ from hipkin_core.video import VideoFile
 from hipkin_core.weights import weights_dir
 from scipy.signal import find_peaks
 
+from hipkin_blazepose.legs import bridge_short_gaps
+
 PACKAGE = Path(__file__).resolve().parents[1]
 CHECKOUT = PACKAGE.parents[1]  # the hipkin checkout this example lives in
 SAMPLE = Path(os.environ.get("HIPKIN_SAMPLE_VIDEO") or CHECKOUT / ".." / "shared" / "data" / "sports2d_demo.mp4")
@@ -53,21 +55,10 @@ def subject_track(video: VideoFile, batch: int = 16) -> BoxTrack:
     return tracker.track(detections)
 
 
-def bridged(times: np.ndarray, values: np.ndarray, longest_s: float = 0.1) -> np.ndarray:
-    """``values`` with each interior gap of at most ``longest_s`` (last sample before it to first after it)
-    filled linearly (as tests/test_sample_clip.py: ``blazepose-3d``'s dropped frames are 1-2 frames long)."""
-    out, missing = values.copy(), ~np.isfinite(values)
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], missing.astype(np.int8), [0]])))
-    for start, stop in zip(edges[::2], edges[1::2]):
-        if start > 0 and stop < len(values) and times[stop] - times[start - 1] <= longest_s + 1e-6:
-            out[start:stop] = np.interp(times[start:stop], times[[start - 1, stop]], values[[start - 1, stop]])
-    return out
-
-
 def stride_peaks(times: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Knee swing peaks as hipkin's real-clip tests find them: prominence 15 deg, at least 0.4 s apart; short
-    interior gaps bridged first (:func:`bridged`), longer ones and the ends are troughs, never peaks."""
-    values = bridged(times, values)
+    interior gaps up to 0.1 s bridged first (``bridge_short_gaps``), longer ones and the ends are troughs."""
+    values = bridge_short_gaps(times, values)
     filled = np.where(np.isfinite(values), values, np.nanmin(values))
     peaks, _ = find_peaks(filled, prominence=15.0, distance=int(0.4 / np.median(np.diff(times))))
     return times[peaks], values[peaks]

@@ -75,6 +75,19 @@ def lower_leg_joints(layout: KeypointLayout) -> list[int]:
     return [index for base, left, right in leg_pairs(layout) if base != "hip" for index in (left, right)]
 
 
+def bridge_short_gaps(times: np.ndarray, values: np.ndarray, longest_s: float = 0.1) -> np.ndarray:
+    """A copy of the series ``values`` (T,) with each interior gap of at most ``longest_s`` (from the last
+    sample before it to the first after it) filled linearly; longer gaps and gaps at the ends stay NaN.
+    For a reader that needs a continuous curve (e.g. peak finding) across the 1-2-frame gaps
+    :func:`drop_lower_legs` leaves; the labels themselves keep their gaps."""
+    out, missing = np.array(values, dtype=np.float64), ~np.isfinite(values)
+    for start, stop in _runs(missing):
+        before, after = start - 1, stop + 1
+        if before >= 0 and after < len(out) and times[after] - times[before] <= longest_s + 1e-6:
+            out[start:after] = np.interp(times[start:after], times[[before, after]], out[[before, after]])
+    return out
+
+
 def drop_lower_legs(
     positions: np.ndarray, scores: np.ndarray, layout: KeypointLayout, frames: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -87,4 +100,4 @@ def drop_lower_legs(
     return positions, scores
 
 
-__all__ = ["UnreliableLegs", "drop_lower_legs", "lower_leg_joints", "unreliable_legs"]
+__all__ = ["UnreliableLegs", "bridge_short_gaps", "drop_lower_legs", "lower_leg_joints", "unreliable_legs"]

@@ -11,7 +11,7 @@ from hipkin_core.video import ArrayVideo
 
 from hipkin_blazepose.crops import SquareCrop
 from hipkin_blazepose.layout import BLAZEPOSE33
-from hipkin_blazepose.legs import drop_lower_legs, lower_leg_joints, unreliable_legs
+from hipkin_blazepose.legs import bridge_short_gaps, drop_lower_legs, lower_leg_joints, unreliable_legs
 from hipkin_blazepose.runner import NUM_LANDMARKS, Landmarks
 from hipkin_blazepose.stages import BlazePose3D, UnreliableLegsWarning
 
@@ -121,3 +121,13 @@ def test_the_3d_stage_refuses_an_unknown_unreliable_legs_rule():
     with pytest.raises(ValidationError, match="BlazePose3D.unreliable_legs: expected one of drop, keep, found 'fix'"):
         BlazePose3D(unreliable_legs="fix")
     assert BlazePose3D().get_params()["unreliable_legs"] == "drop"
+
+
+def test_short_interior_gaps_are_bridged_linearly_and_long_ones_and_the_ends_are_not():
+    times = np.arange(14) / 30.0
+    values = 2.0 * np.arange(14.0)
+    values[[0, 3, 6, 7, 10, 11, 12]] = np.nan  # end, 1 and 2 missing frames (bridged), 3 missing, not
+    filled = bridge_short_gaps(times, values, 0.1)
+    assert np.isnan(filled[[0, 10, 11, 12]]).all()
+    assert np.allclose(filled[[3, 6, 7]], [6.0, 12.0, 14.0])
+    assert np.isnan(values[3]), "the input is not changed"

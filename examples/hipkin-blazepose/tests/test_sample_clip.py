@@ -35,6 +35,8 @@ from hipkin_core.labelling import LabellingChain, LabellingConfig
 from hipkin_core.video import VideoFile
 from scipy.signal import find_peaks
 
+from hipkin_blazepose.legs import bridge_short_gaps
+
 pytest.importorskip("mediapipe", reason="hipkin-blazepose's stages need mediapipe (pip install hipkin-blazepose)")
 pytestmark = pytest.mark.integration
 
@@ -63,21 +65,11 @@ def knee(labels, side):
     return labels.angles.times, labels.angles.values[:, labels.angles.columns.index(f"{side}_knee_flexion")]
 
 
-def bridged(times, values, longest_s=BRIDGE_S):
-    """``values`` with each interior gap of at most ``longest_s`` (from the last sample before it to the first
-    after it) filled linearly: the frames blazepose-3d drops as unreliable are 1-2 frames long."""
-    out, missing = values.copy(), ~np.isfinite(values)
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], missing.astype(np.int8), [0]])))
-    for start, stop in zip(edges[::2], edges[1::2]):
-        if start > 0 and stop < len(values) and times[stop] - times[start - 1] <= longest_s + 1e-6:
-            out[start:stop] = np.interp(times[start:stop], times[[start - 1, stop]], values[[start - 1, stop]])
-    return out
-
-
 def stride_peaks(times, values):
     """Knee swing peaks as hipkin's real-clip tests find them: prominence 15 deg, at least 0.4 s apart; short
-    interior gaps bridged first (:func:`bridged`), longer ones and the ends are troughs, never peaks."""
-    values = bridged(times, values)
+    interior gaps up to 0.1 s bridged first (the frames blazepose-3d drops are 1-2 frames long), longer ones and
+    the ends are troughs, never peaks."""
+    values = bridge_short_gaps(times, values, BRIDGE_S)
     filled = np.where(np.isfinite(values), values, np.nanmin(values))
     peaks, _ = find_peaks(filled, prominence=15.0, distance=int(0.4 / np.median(np.diff(times))))
     return times[peaks], values[peaks]
