@@ -50,9 +50,11 @@ def test_approach_finding_on_the_gap_between_the_sk_and_the_adapted_model():
     sk = [(0.02, 12.0), (0.06, 10.0), (0.2, 8.5)]
     adapted = [(0.02, 9.0), (0.06, 8.5), (0.2, 8.0)]
     found = approach_finding(sk, adapted)
-    assert found.reproduced is True and "shrinks from 3.00° to 0.50°" in found.evidence
+    assert found.reproduced is True and "it closes by 83 % (3.00° → 0.50°" in found.evidence
     widening = approach_finding(sk, [(0.02, 11.0), (0.06, 8.0), (0.2, 6.0)])
-    assert widening.reproduced is False and "does not shrink" in widening.evidence
+    assert widening.reproduced is False and "closes by -150 %" in widening.evidence
+    barely = approach_finding([(0.02, 12.84), (0.2, 12.65)], [(0.02, 8.27), (0.2, 8.12)])
+    assert barely.reproduced is False and "closes by 1 % (4.57° → 4.53°" in barely.evidence
     already = approach_finding([(0.02, 8.0), (0.2, 7.0)], [(0.02, 9.0), (0.2, 8.0)])
     assert already.reproduced is False and "already" in already.evidence
     single = approach_finding([(0.06, 8.0)], [(0.06, 9.0)])

@@ -24,6 +24,8 @@ from hipkin_plugins.experiments.personalisation import PAIRINGS, concatenate, im
 #: The paper's RMSE reductions of the AB+SK model on SK subjects: vs the AB model, vs the SK model (%).
 PAPER_VS_AB = 9.7
 PAPER_VS_SK = 19.9
+#: Finding (d) counts as reproduced when the SK − AB+SK gap closes by at least this fraction over the sweep.
+APPROACH_CLOSED = 0.5
 
 
 def pm(values: Sequence[float], digits: int = 2) -> str:
@@ -182,7 +184,8 @@ def approach_finding(
     sk: Sequence[tuple[float, float]], adapted: Sequence[tuple[float, float]], what: str = "ratio"
 ) -> Finding:
     """(d) The SK model approaches the adapted one as the labelled data grow: the gap SK − AB+SK, positive
-    at the smallest sweep point, is smaller at the largest (``sk`` / ``adapted``: ``(x, RMSE)`` per point)."""
+    at the smallest sweep point, has closed by at least half at the largest (:data:`APPROACH_CLOSED`;
+    ``sk`` / ``adapted``: ``(x, RMSE)`` per point)."""
     claim = "the SK model approaches the AB+SK model as the labelled data grow"
     if len(sk) < 2:
         return Finding(claim, None, f"the sweep has {len(sk)} {what} value; two or more are needed.")
@@ -192,12 +195,12 @@ def approach_finding(
     if first <= 0:
         why = f"the SK model is already as good as or better than the AB+SK model at the smallest {what}"
         return Finding(claim, False, f"gap SK→SK − AB+SK→SK per {what}: {listed}; {why}.")
-    shrinks = last < first
+    closed = (first - last) / first
     return Finding(
         claim,
-        shrinks,
-        f"gap SK→SK − AB+SK→SK per {what}: {listed}; it {'shrinks' if shrinks else 'does not shrink'} from "
-        f"{first:.2f}° to {last:.2f}°.",
+        closed >= APPROACH_CLOSED,
+        f"gap SK→SK − AB+SK→SK per {what}: {listed}; from the smallest to the largest {what} it closes by "
+        f"{100 * closed:.0f} % ({first:.2f}° → {last:.2f}°; reproduced means at least {100 * APPROACH_CLOSED:.0f} %).",
     )
 
 
@@ -309,8 +312,8 @@ def setup_lines(setup: dict[str, Any], people: Sequence, folds: Sequence, strate
         "## The study",
         "",
         f"- Subjects: {subjects} simulated (seed {setup['seed']}), one fold per held-out subject; protocols: "
-        f"{protocols[0]} (training), {protocols[1]} (scoring); TCNs up to {setup['epochs']} epochs with early "
-        "stopping.",
+        f"{protocols[0]} (training), {protocols[1]} (scoring); the AB and SK TCNs up to {setup['epochs']} "
+        f"epoch{'s' if setup['epochs'] != 1 else ''} with early stopping (the adapter: its own budget).",
         f"- AB model: {ab}.",
         f"- Vision labels of the SK training walk from the {setup['view']} view, "
         f"{describe_label_path(setup['preset'], setup['path'])}; label RMSE {label:.2f}° on the labelled cycles "
