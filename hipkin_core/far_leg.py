@@ -52,7 +52,7 @@ is left as the model gave it (and reported as skipped).
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -135,7 +135,8 @@ class FarLegReport:
     skipped: tuple[str, ...] = ()
 
     @property
-    def frames_filled(self) -> int:
+    def samples_filled(self) -> int:
+        """Samples (frames × columns) re-estimated."""
         return sum(span.frames for span in self.filled)
 
     def masks(self, angles: JointAngles) -> dict[str, np.ndarray]:
@@ -153,15 +154,17 @@ class FarLegReport:
             "far_side": self.far_side,
             "stride_s": None if self.stride_s is None else round(self.stride_s, 4),
             "crossings_s": [round(t, 4) for t in self.crossings_s],
-            "frames_filled": self.frames_filled,
+            "samples_filled": self.samples_filled,
             "filled": [span.record() for span in self.filled],
             "skipped": list(self.skipped),
         }
 
 
-def thigh_crossings(angles: JointAngles, margin_deg: float) -> list[tuple[float, int]]:
+def thigh_crossings(angles: JointAngles, margin_deg: float, max_pass_s: float = 0.5) -> list[tuple[float, int]]:
     """``(time, swing side)`` of each crossing of the thighs (left − right hip flexion changing sign
-    with hysteresis ``margin_deg``); swing side :data:`LEFT` or :data:`RIGHT` (the leg overtaking)."""
+    with hysteresis ``margin_deg``, from one margin to the other within ``max_pass_s`` — a longer
+    passage, e.g. across a gap in the track, is no crossing); swing side :data:`LEFT` or :data:`RIGHT`
+    (the leg overtaking)."""
     difference = angles.column("left_hip_flexion") - angles.column("right_hip_flexion")
     times = angles.times
     out: list[tuple[float, int]] = []
@@ -171,7 +174,7 @@ def thigh_crossings(angles: JointAngles, margin_deg: float) -> list[tuple[float,
         sign = 1 if value >= margin_deg else -1 if value <= -margin_deg else 0
         if sign == 0:
             continue
-        if state == -sign:
+        if state == -sign and times[frame] - times[last] <= max_pass_s:
             out.append((_zero_time(times, difference, last, int(frame)), sign))
         state, last = sign, int(frame)
     return out
@@ -211,7 +214,7 @@ def fill_hidden_leg(
     stride = _stride(crossings)
     if stride is None or not config.min_stride_s <= stride <= config.max_stride_s:
         found = "fewer than 3 alternating thigh crossings" if stride is None else f"a stride of {stride:.2f} s"
-        return angles, _with(report, skipped=(f"not taken for walking: {found}",))
+        return angles, replace(report, skipped=(f"not taken for walking: {found}",))
     times = angles.times
     half = config.window * stride
     windows = [(c, swing, _window(times, c, half)) for c, swing in crossings]
@@ -238,13 +241,8 @@ def fill_hidden_leg(
         skipped += notes
     filled.sort(key=lambda span: (span.start_frame, span.column))
     out = angles.replace(values=values)
-    return out, _with(report, stride_s=stride, crossings_s=tuple(c for c, _ in crossings), filled=tuple(filled),
+    return out, replace(report, stride_s=stride, crossings_s=tuple(c for c, _ in crossings), filled=tuple(filled),
                       skipped=tuple(skipped))  # fmt: skip
-
-
-def _with(report: FarLegReport, **changes: Any) -> FarLegReport:
-    fields = {**report.__dict__, **changes}
-    return FarLegReport(**fields)
 
 
 def _far_side(near_side: np.ndarray | int | None, count: int) -> int:

@@ -658,7 +658,7 @@ class LabellingChain(PerViewChain):
             what = (
                 f"the knee hidden at {len({span.start_frame for span in report.filled})} of "
                 f"{len(report.crossings_s)} leg crossings was re-estimated from a gait prior "
-                f"({report.frames_filled} samples; far side {report.far_side or 'unknown'})"
+                f"({report.samples_filled} samples; far side {report.far_side or 'unknown'})"
             )
             warnings.warn(
                 f"{video.source}: {what} ({_spans(report.filled, about='far_leg')})", LegSwapWarning, stacklevel=3

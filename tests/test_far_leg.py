@@ -146,6 +146,11 @@ def test_thigh_crossings_alternate_and_jitter_counts_once(walk):
     jittered = thigh_crossings(angles.replace(values=values), margin_deg=10.0)
     assert len(jittered) == len(crossings)
     np.testing.assert_allclose([t for t, _ in jittered], times, atol=0.05)
+    gap = (angles.times > 4.0) & (angles.times < 5.0)  # the walker lost for a second: no crossing across it
+    values[gap] = np.nan
+    across = [t for t, _ in thigh_crossings(angles.replace(values=values), margin_deg=10.0)]
+    assert not any(3.9 < t < 5.1 for t in across)
+    assert len(across) == len(crossings) - int(((times > 3.9) & (times < 5.1)).sum())
 
 
 def test_standing_and_short_or_incomplete_input_are_left_alone(walk):
@@ -170,9 +175,9 @@ def test_every_fill_is_reported_and_lowers_the_confidence(walk):
     for k, column in enumerate(angles.columns):
         mask = masks.get(column, np.zeros(len(angles), dtype=bool))
         assert not (changed[:, k] & ~mask).any(), f"{column}: changed outside the reported spans"
-    assert report.frames_filled == sum(int(m.sum()) for m in masks.values())
+    assert report.samples_filled == sum(int(m.sum()) for m in masks.values())
     record = report.record()
-    assert record["far_side"] == "right" and record["frames_filled"] == report.frames_filled
+    assert record["far_side"] == "right" and record["samples_filled"] == report.samples_filled
     assert {"column", "role", "start_frame", "stop_frame", "start_s", "stop_s"} <= set(record["filled"][0])
     plain = label_confidence(keypoints, columns=angles.columns)
     lowered = label_confidence(keypoints, columns=angles.columns, filled=masks, rule=ConfidenceRule(filled_factor=0.5))
@@ -205,7 +210,7 @@ def test_the_driver_fills_reports_and_can_be_switched_off():
         warnings.simplefilter("always")
         labels = LabellingChain(**stages, far_leg=FORCED).run(video)
     assert labels.far_leg is not None and labels.far_leg.filled
-    assert labels.provenance["far_leg"]["frames_filled"] == labels.far_leg.frames_filled
+    assert labels.provenance["far_leg"]["samples_filled"] == labels.far_leg.samples_filled
     assert any(issubclass(w.category, LegSwapWarning) and "gait prior" in str(w.message) for w in caught)
     mask = labels.far_leg.masks(labels.angles)[labels.far_leg.filled[0].column]
     assert not np.array_equal(labels.angles.column(labels.far_leg.filled[0].column)[mask],
