@@ -7,13 +7,16 @@ instances)::
        ├─Pose2D (batched crops)─▶ Keypoints2D ─leg identity─┬─Lifter (remapped by joint name)─▶ Keypoints3D
        │                                        └──────────────┐
        └─MonocularPose3D (frames [+ 2D keypoints])─▶ Keypoints3D
-    keypoints ─AngleExtractor─▶ JointAngles (video clock) ─Filter─▶ labels ─▶ resampled onto the IMU clock
+    keypoints ─AngleExtractor─▶ JointAngles (video clock) ─hidden-leg fill─▶ ─Filter─▶ labels ─▶ onto the IMU clock
 
 A chain without a lifter or monocular-3D model feeds the 2D keypoints to a 2D angle extractor.
 The 2D keypoints' left/right leg labels are checked for temporal continuity and exchanged in the
 frames where the model swapped the legs (:mod:`hipkin_core.leg_identity`; ``leg_identity="model"``
 keeps the model's labels); every exchange is in the provenance (``leg_identity``) and raised as a
 :class:`LegSwapWarning`. It runs on the model's keypoints as cached, not inside the cache.
+At each crossing of the legs the knee a single view cannot see is re-estimated from a gait prior
+where the model's angles show the confusion (:mod:`hipkin_core.far_leg`; ``far_leg``), reported in
+the provenance (``far_leg``) and warned.
 Every link is checked when the chain is built (kinds, layouts, the joints each stage needs, by name),
 so a chain that cannot work is refused before a frame is decoded. The video is read twice — once for
 detection and tracking, once for pose — so no more than one batch of frames is held in memory.

@@ -29,7 +29,8 @@ puts them in the provenance and the label confidence lowers the re-estimated joi
 
 Limits: it assumes walking seen from the side (a crossing is the swing knee passing the stance knee).
 It cannot restore what the model lost on the *swinging* leg (e.g. a far-side swing knee drawn too
-straight behind the near stance leg): that leg keeps the model's keypoints.
+straight behind the near stance leg): that leg keeps the model's keypoints. The hidden-leg fill on
+the angles (:mod:`hipkin_core.far_leg`) borrows the near leg's swing for it.
 """
 
 from __future__ import annotations

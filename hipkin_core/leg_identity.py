@@ -47,7 +47,9 @@ knee and foot are re-estimated around each crossing of the knees from a planted-
 (:mod:`hipkin_core.leg_crossing`; the stance leg is told by its foot falling back relative to the
 hips), and each repair is reported (``LegIdentityReport.repaired``). Off by default: on the sample
 clip it lowers the false stance peaks but meets none of the walking criteria, and it costs 0.6 deg of
-knee RMSE on exact keypoints (docs/label.md).
+knee RMSE on exact keypoints (docs/label.md). The labelling driver's hidden-leg fill
+(:mod:`hipkin_core.far_leg`, on by default) does the stance leg's part on the angles instead, only
+where they show the confusion, and also the far swinging leg's.
 """
 
 from __future__ import annotations
