@@ -80,7 +80,9 @@ def test_results_give_reductions_per_strategy_and_adaptation_time(study):
     assert re.search(r"^\| AB\+SK→SK \| [0-9.]+ ± [0-9.]+ \| -?[0-9.]+ \|", text, re.M)
     assert re.search(r"^\| AB\+SK→SK \(head\) \| ", text, re.M) and "| paper | | 9.7 | | 19.9 | |" in text
     assert re.search(r"^\| adaptation, fine-tune \| [0-9.]+ ± [0-9.]+ \| 1\.0 ± 0\.0 \|", text, re.M)
-    assert re.search(r"^\| adaptation, head \| ", text, re.M) and "| AB model (per fold) |" in text
+    assert re.search(r"^\| adaptation, head \| ", text, re.M)
+    assert re.search(r"^\| SK model \(trained from scratch\) \| [0-9.]+ ± [0-9.]+ \| 1\.0 ± 0\.0 \|", text, re.M)
+    assert re.search(r"^\| AB model \(per fold\) \| [0-9.]+ ± [0-9.]+ \| 1\.0 ± 0\.0 \|", text, re.M)
 
 
 def test_the_findings_follow_from_the_studys_numbers(study):

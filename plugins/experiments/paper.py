@@ -86,6 +86,7 @@ def run_paper_experiment(
         choose_small_set,
         prepare_subject,
         require_stages,
+        trained_epochs,
     )
 
     registry = get_registry() if registry is None else registry
@@ -131,6 +132,7 @@ def run_paper_experiment(
         ab_models, ab_seconds = [m for m, _ in fitted], [t for _, t in fitted]
     else:
         ab_models, ab_seconds = [base_model] * len(people), []
+    ab_epochs = [trained_epochs(m) for m in ab_models] if ab_seconds else []
     amounts: list = [*dict.fromkeys((*ratios, ratio)), *(CyclesPerSpeed(n) for n in cycles_per_speed)]
     smalls = {(p.subject, a): choose_small_set(p, a) for p in people for a in amounts}
     sets: dict[tuple, tuple] = {}  # (subject, labelled cycles) → the point's inputs: one task per distinct set
@@ -144,7 +146,7 @@ def run_paper_experiment(
     points = StudyPoints(people, smalls, dict(zip(keys, done)), strategies)
     setup = {
         "subjects": subjects, "seed": seed, "view": view, "preset": preset, "path": path, "ratio": ratio,
-        "base": base, "epochs": epochs, "protocols": protocols, "ab_seconds": ab_seconds,
+        "base": base, "epochs": epochs, "protocols": protocols, "ab_seconds": ab_seconds, "ab_epochs": ab_epochs,
     }  # fmt: skip
     lines = write_results(out, points, ratio, ratios, [CyclesPerSpeed(n) for n in cycles_per_speed], setup)
     lines.append(f"\nElapsed: {time.perf_counter() - started:.0f} s.")

@@ -258,9 +258,8 @@ def write_results(
         (f"adaptation, {strategies[0]}", [f.seconds["adapt"] for f in folds], [f.adaptation_epochs for f in folds]),
         *((f"adaptation, {s}", [points.of(p, ratio, s).seconds for p in people],
            [points.of(p, ratio, s).epochs for p in people]) for s in strategies[1:]),
-        ("SK model (trained from scratch)", [f.seconds["train SK"] for f in folds], [None] * len(folds)),
-        *([("AB model (per fold)", setup["ab_seconds"], [None] * len(setup["ab_seconds"]))]
-          if setup["ab_seconds"] else []),
+        ("SK model (trained from scratch)", [f.seconds["train SK"] for f in folds], [f.sk_epochs for f in folds]),
+        *([("AB model (per fold)", setup["ab_seconds"], setup["ab_epochs"])] if setup["ab_seconds"] else []),
     ]  # fmt: skip
     ratio_rows = points.sweep(ratios, "ratio_requested")
     return [

@@ -79,6 +79,7 @@ class FoldResult:
     adapted: Estimator | None = None
     small_set: list[Session] = field(default_factory=list)
     adaptation_epochs: int | None = None  # what the adapter recorded in the model's provenance
+    sk_epochs: int | None = None  # epochs the SK model trained (its training history), None if unknown
 
 
 @dataclass(frozen=True)
@@ -250,6 +251,14 @@ def prepared_adaptation(
     return Adaptation(evaluate(adapted, [person.sk_test], name=name), seconds, adaptation_epochs(adapted))
 
 
+def trained_epochs(model: Estimator) -> int | None:
+    """The epochs a fitted model trained, from its training history (``history_["epochs"]``, as the TCN
+    keeps it); None for an estimator that keeps none."""
+    history = getattr(model, "history_", None)
+    epochs = history.get("epochs") if isinstance(history, dict) else None
+    return len(epochs) if isinstance(epochs, list) else None
+
+
 def adaptation_epochs(model: Estimator) -> int | None:
     """The epochs the adapter recorded in ``model``'s provenance (None when it recorded none)."""
     from hipkin_core.models import describe_estimator
@@ -371,7 +380,7 @@ def score_point(
     }
     return FoldResult(
         subject, evaluations, label_error, count, count / ab_samples, seconds, adapted, small,
-        adaptation_epochs(adapted),
+        adaptation_epochs(adapted), trained_epochs(sk_model),
     )  # fmt: skip
 
 
