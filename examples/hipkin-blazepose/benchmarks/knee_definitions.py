@@ -18,9 +18,10 @@ far-leg step on the dropped world sagittal. All filtered with ``savgol`` 0.3 s. 
 knee flexion percentiles (5, 50, 95) per side, the swing peaks (prominence 15 deg, 0.4 s apart, interior
 gaps up to 0.1 s bridged), the peak period and the left peaks' phases in the right knee's cycle, and
 whether the two criteria hold (peaks within 40-75 deg; period 0.8-1.6 s and every phase within 0.15 of
-0.5). Run in the hipkin-blazepose environment::
+0.5). ``--margin`` sets the crop's margin of both stages (default 1.25, the stages' own) for a
+sensitivity check. Run in the hipkin-blazepose environment::
 
-    .venv-blazepose/bin/python examples/hipkin-blazepose/benchmarks/knee_definitions.py
+    .venv-blazepose/bin/python examples/hipkin-blazepose/benchmarks/knee_definitions.py [--margin 1.5]
 """
 
 from __future__ import annotations
@@ -44,13 +45,13 @@ START_S, STOP_S = 1.4, 6.9
 SIDES = ("left", "right")
 
 
-def label(video: VideoFile):
+def label(video: VideoFile, margin: float):
     config = LabellingConfig.model_validate(
         {
             "detector": {"name": "yolov8-onnx", "params": {"weights": str(detector_onnx()), "threads": 1}},
             "tracker": {"name": "iou", "params": {"select": "moving"}},
-            "pose2d": "blazepose",
-            "pose3d": {"name": "blazepose-3d", "params": {"unreliable_legs": "keep"}},
+            "pose2d": {"name": "blazepose", "params": {"margin": margin}},
+            "pose3d": {"name": "blazepose-3d", "params": {"unreliable_legs": "keep", "margin": margin}},
             "angles": "sagittal",
             "filter": False,
             "leg_identity": "model",
@@ -136,13 +137,15 @@ def summary(angles: JointAngles) -> list[str]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--video", type=Path, default=SAMPLE)
+    parser.add_argument("--margin", type=float, default=1.25, help="the crop's margin (a sensitivity check)")
     args = parser.parse_args()
     print(machine_line())
     started = time.perf_counter()
-    labels = label(VideoFile(args.video, start_s=START_S, stop_s=STOP_S))
+    labels = label(VideoFile(args.video, start_s=START_S, stop_s=STOP_S), args.margin)
     seconds, legs = time.perf_counter() - started, unreliable_legs(labels.keypoints2d)
     print(
-        f"{args.video.name} {START_S}-{STOP_S} s: {len(labels.track)} frames, chain {seconds:.1f} s; unreliable leg "
+        f"{args.video.name} {START_S}-{STOP_S} s, crop margin {args.margin}: {len(labels.track)} frames, chain "
+        f"{seconds:.1f} s; unreliable leg "
         f"labels in {legs.describe(labels.track.times)}"
     )
     for name, angles in variants(labels).items():
