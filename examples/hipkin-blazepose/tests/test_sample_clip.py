@@ -17,6 +17,8 @@ unreliable (its image legs exchanged by continuity, or merged: 12 frames here, i
 period of 0.67 s); now the peak period is the 1.20 s stride and left and right swing peaks alternate
 half a stride apart (phases 0.47, 0.36, 0.47, 0.64 of the right knee's cycle) except at the end, where
 the walker leaves the frame (her box cut by the image border) and both knees peak together at 6.47 s.
+That alternation is not robust to the crop: with the crop's margin at 1.5 or 2.0 instead of 1.25, peaks
+between the strides come back in frames the rule does not flag (README).
 The peak heights are still not within 40-75 deg: the near (left) knee peaks at 75.7-83.4 deg in four
 of its five swings, and the far (right) knee, hidden behind the near leg, at 37.6-62.3 deg (36.0 as she
 leaves). Both are BlazePose's world landmarks as they are: the near knee is more flexed than in its own
