@@ -94,7 +94,7 @@ def drop_lower_legs(
     """Copies of (T, K, 3) ``positions`` and (T, K) ``scores`` with both legs below the hips set to NaN
     and score 0 in ``frames`` (bool, (T,))."""
     positions, scores = positions.copy(), scores.copy()
-    rows, joints = np.flatnonzero(frames), lower_leg_joints(layout)
+    rows, joints = np.flatnonzero(frames), np.array(lower_leg_joints(layout), dtype=np.intp)
     positions[np.ix_(rows, joints)] = np.nan
     scores[np.ix_(rows, joints)] = 0.0
     return positions, scores
