@@ -18,10 +18,11 @@ far-leg step on the dropped world sagittal. All filtered with ``savgol`` 0.3 s. 
 knee flexion percentiles (5, 50, 95) per side, the swing peaks (prominence 15 deg, 0.4 s apart, interior
 gaps up to 0.1 s bridged), the peak period and the left peaks' phases in the right knee's cycle, and
 whether the two criteria hold (peaks within 40-75 deg; period 0.8-1.6 s and every phase within 0.15 of
-0.5). ``--margin`` sets the crop's margin of both stages (default 1.25, the stages' own) for a
-sensitivity check. Run in the hipkin-blazepose environment::
+0.5). Sensitivity checks: ``--margin`` sets the crop's margin of both stages (default 1.25, the
+stages' own), ``--mode video`` runs MediaPipe's video mode (``blazepose-video`` and
+``blazepose-3d`` with ``mode="video"``). Run in the hipkin-blazepose environment::
 
-    .venv-blazepose/bin/python examples/hipkin-blazepose/benchmarks/knee_definitions.py [--margin 1.5]
+    .venv-blazepose/bin/python examples/hipkin-blazepose/benchmarks/knee_definitions.py [--margin 1.5] [--mode video]
 """
 
 from __future__ import annotations
@@ -45,13 +46,13 @@ START_S, STOP_S = 1.4, 6.9
 SIDES = ("left", "right")
 
 
-def label(video: VideoFile, margin: float):
+def label(video: VideoFile, margin: float, mode: str):
     config = LabellingConfig.model_validate(
         {
             "detector": {"name": "yolov8-onnx", "params": {"weights": str(detector_onnx()), "threads": 1}},
             "tracker": {"name": "iou", "params": {"select": "moving"}},
-            "pose2d": {"name": "blazepose", "params": {"margin": margin}},
-            "pose3d": {"name": "blazepose-3d", "params": {"unreliable_legs": "keep", "margin": margin}},
+            "pose2d": {"name": "blazepose" if mode == "image" else "blazepose-video", "params": {"margin": margin}},
+            "pose3d": {"name": "blazepose-3d", "params": {"unreliable_legs": "keep", "margin": margin, "mode": mode}},
             "angles": "sagittal",
             "filter": False,
             "leg_identity": "model",
@@ -138,13 +139,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--video", type=Path, default=SAMPLE)
     parser.add_argument("--margin", type=float, default=1.25, help="the crop's margin (a sensitivity check)")
+    parser.add_argument("--mode", choices=("image", "video"), default="image", help="MediaPipe's mode")
     args = parser.parse_args()
     print(machine_line())
     started = time.perf_counter()
-    labels = label(VideoFile(args.video, start_s=START_S, stop_s=STOP_S), args.margin)
+    labels = label(VideoFile(args.video, start_s=START_S, stop_s=STOP_S), args.margin, args.mode)
     seconds, legs = time.perf_counter() - started, unreliable_legs(labels.keypoints2d)
     print(
-        f"{args.video.name} {START_S}-{STOP_S} s, crop margin {args.margin}: {len(labels.track)} frames, chain "
+        f"{args.video.name} {START_S}-{STOP_S} s, crop margin {args.margin}, {args.mode} mode: {len(labels.track)} "
+        f"frames, chain "
         f"{seconds:.1f} s; unreliable leg "
         f"labels in {legs.describe(labels.track.times)}"
     )
