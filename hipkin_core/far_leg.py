@@ -25,12 +25,14 @@ angles alone (any extractor, 2D or 3D, any model), with the near side of the vie
    scaled to the far knee: gain = the far knee's spread over the near knee's (standard deviations
    of their whole courses, each smoothed over a tenth of a stride; clipped to [0, ``max_gain``]),
    offset = the difference of their means, then a linear ramp so it meets the far knee's anchor
-   values. So a far knee with its own, smaller range (a braced knee) keeps its own range: the
-   prior's *shape* comes from the near leg, its *size* from the far one.
+   values. The hidden swings shrink the far knee's spread, so the scale is estimated again with
+   them filled (three rounds). So a far knee with its own, smaller range (a braced knee) keeps its
+   own range: the prior's *shape* comes from the near leg, its *size* from the far one.
 5. **Only where the model is confused**: a window is re-estimated only where the model's knee peak in
-   it departs from the prior's by more than ``confused_deg`` the way the confusion moves it (the
-   stance knee more flexed than the bridge, the far swing knee straighter than the template); where
-   the model saw the legs apart it is kept (so exact keypoints are left as they are).
+   it departs by more than ``confused_deg`` the way the confusion moves it — the stance knee above
+   the bridge, the far swing knee below the near leg's swing (unscaled: by symmetry, a far knee that
+   swings as far as the near one was seen); where the model saw the legs apart it is kept (so exact
+   keypoints are left as they are).
 
 The defaults (``window=0.15``, ``confused_deg=12``) were chosen on the simulator's side views (seeds
 3–5, both sides; not the study's seed 100) with the sample clip's confusion added (60 % at the
@@ -61,6 +63,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from hipkin_core.containers import JointAngles
 
 SIDES = ("left", "right")
+_ROUNDS = 3  # re-scalings of the far-knee template with its fills counted (module docstring, step 4)
 LEFT, RIGHT = 1, -1  # as hipkin_core.label_confidence's near_side values
 
 
@@ -326,22 +329,55 @@ def _far_swings(
     x, y = smooth_near[both], smooth_far[both]
     if not todo or x.size < 8 or np.std(x) <= 0:
         return [], notes + ([f"too few knee samples to scale the near-leg template ({x.size})"] if todo else [])
+    # which windows: where the far knee is straighter than the near leg's swing (symmetry, gain 1)
+    level = float(np.mean(y) - np.mean(x))
     gain = float(np.clip(np.std(y) / np.std(x), 0.0, config.max_gain))
     offset = float(np.mean(y) - gain * np.mean(x))
-    spans = []
+    course, chosen = _far_fills(times, far_knee, todo, (gain, offset), level, config.confused_deg)
+    for _ in range(_ROUNDS):  # the hidden swings count towards the far knee's spread: re-scale with them filled
+        smooth = _running_mean(course, tenth)[both]
+        gain = float(np.clip(np.std(smooth) / np.std(x), 0.0, config.max_gain))
+        offset = float(np.mean(smooth) - gain * np.mean(x))
+        course, chosen = _far_fills(times, far_knee, todo, (gain, offset), level, config.confused_deg)
+    for start, stop in chosen:
+        values[start : stop + 1, knee[far]] = course[start : stop + 1]
+    spans = [FilledSpan(name, "far-swing", start, stop, float(times[start]), float(times[stop]), gain)
+             for start, stop in chosen]  # fmt: skip
+    return spans, notes
+
+
+def _far_fills(
+    times: np.ndarray,
+    far_knee: np.ndarray,
+    todo: list[tuple[float, int, int, np.ndarray]],
+    scale: tuple[float, float],
+    level: float,
+    confused: float,
+) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """The far knee's course with the template (× gain + offset, ``scale``) in each window where the
+    model's far knee peaks more than ``confused`` below the unscaled template (+ ``level``), and those
+    windows. Each fill meets the far knee's anchors by a linear ramp."""
+    course = far_knee.copy()
+    chosen = []
     for _, start, stop, inside in todo:
-        frames = np.arange(start - 1, stop + 2)
-        fill = gain * inside + offset
-        residual = far_knee[[start - 1, stop + 1]] - fill[[0, -1]]
-        weight = (times[frames] - times[start - 1]) / (times[stop + 1] - times[start - 1])
-        prior = (fill + residual[0] + (residual[1] - residual[0]) * weight)[1:-1]
+        span = times[start - 1 : stop + 2]
+        anchors = far_knee[[start - 1, stop + 1]]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
-            if not float(np.nanmax(prior) - np.nanmax(far_knee[start : stop + 1])) > config.confused_deg:
-                continue  # the model's far knee is not straighter than the prior: it saw the leg
-        values[start : stop + 1, knee[far]] = prior
-        spans.append(FilledSpan(name, "far-swing", start, stop, float(times[start]), float(times[stop]), gain))
-    return spans, notes
+            deficit = float(np.nanmax(_meet(inside + level, anchors, span)) - np.nanmax(far_knee[start : stop + 1]))
+        if not deficit > confused:
+            continue  # the model's far knee swings as far as the near one: it saw the leg
+        course[start : stop + 1] = _meet(scale[0] * inside + scale[1], anchors, span)
+        chosen.append((start, stop))
+    return course, chosen
+
+
+def _meet(fill: np.ndarray, anchors: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """``fill`` over a window and its two anchor frames (``times``), plus the linear ramp that makes it
+    meet the ``anchors``' values there; the window's part."""
+    weight = (times - times[0]) / (times[-1] - times[0])
+    residual = anchors - fill[[0, -1]]
+    return (fill + residual[0] + (residual[1] - residual[0]) * weight)[1:-1]
 
 
 def _running_mean(values: np.ndarray, frames: int) -> np.ndarray:

@@ -223,3 +223,29 @@ def test_the_driver_fills_reports_and_can_be_switched_off():
     assert config.far_leg.enabled is False and LabellingConfig(detector="yolov8", pose2d="yolo-pose").far_leg.enabled
     with pytest.raises(ValidationError, match="LabellingChain.far_leg"):
         LabellingChain(**stages, far_leg={"enabled": False})
+
+
+def test_works_on_3d_angles_with_the_near_side_from_depth():
+    """Model-agnostic: the lifter's camera-frame 3D keypoints give the near side (depth), the ``sagittal``
+    extractor the angles; the same confusion, added to the angles, is undone as on 2D."""
+    from hipkin_plugins.sensors.simulator.cameras import simulate_keypoints3d
+
+    trial = REGISTRY.get("sensor", "simulated", protocol="1.0:12", seed=4).trial
+    camera = camera_for_view("right-side", trial.subject.height_m)
+    lifted = simulate_keypoints3d(trial.motion, camera, None, fps=30.0)
+    near, cue = near_side(keypoints3d=lifted)
+    assert cue == "3d-depth" and (near == RIGHT).mean() > 0.9
+    truth = REGISTRY.get("angles", "sagittal").extract(lifted)
+    values = np.array(truth.values)
+    knee = {LEFT: truth.columns.index("left_knee_flexion"), RIGHT: truth.columns.index("right_knee_flexion")}
+    for crossing, swing in thigh_crossings(truth, margin_deg=10.0):
+        weight = 0.6 * np.clip(1 - np.abs(truth.times - crossing) / 0.2, 0.0, None)  # ±0.2 s taper
+        stance_knee, swing_knee = truth.values[:, knee[-swing]], truth.values[:, knee[swing]]
+        values[:, knee[-swing]] += weight * (swing_knee - stance_knee)  # stance drawn to the swing leg
+        if swing == LEFT:  # the far leg swings behind the near stance leg
+            values[:, knee[swing]] += weight * (stance_knee - swing_knee)
+    confused = truth.replace(values=values)
+    filled, report = fill_hidden_leg(confused, near)
+    assert report.far_side == "left" and any(span.role == "far-swing" for span in report.filled)
+    for column in KNEES:
+        assert _rmse(filled, truth, column) < 0.6 * _rmse(confused, truth, column), column
