@@ -33,9 +33,9 @@ the near one. The hidden-leg fill removes most false stance peaks (the right kne
 
 Bridging the stance knee from valley to valley instead (so a confusion that starts early is caught)
 would leave only the two edges failing here, but it costs knee accuracy on the simulator's noise, so
-it is not the default (docs/label.md). Those two tests are strict expected failures with these numbers, so a chain that fixes them turns them
-into failures to be un-marked. The alternative offline chain (the shipped sim lifter → paper-3d) is
-worse here: knee peaks of ~15 deg.
+it is not the default (docs/label.md). Those two tests are strict expected failures with these
+numbers, so a chain that fixes them turns them into failures to be un-marked. The alternative
+offline chain (the shipped sim lifter → paper-3d) is worse here: knee peaks of ~15 deg.
 """
 
 from __future__ import annotations
