@@ -61,6 +61,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from hipkin_core.containers import JointAngles
+from hipkin_core.errors import ValidationError
 
 SIDES = ("left", "right")
 _ROUNDS = 3  # re-scalings of the far-knee template with its fills counted (module docstring, step 4)
@@ -252,7 +253,12 @@ def _far_side(near_side: np.ndarray | int | None, count: int) -> int:
     """The far side (LEFT/RIGHT): the other of the side nearer in most frames of ``near_side``; 0 if none."""
     if near_side is None:
         return 0
-    near = np.broadcast_to(np.asarray(near_side), (count,))
+    near = np.asarray(near_side)
+    if near.ndim > 1 or (near.ndim == 1 and near.shape != (count,)):
+        raise ValidationError(
+            f"fill_hidden_leg.near_side: expected one value or {count} (one per angle sample), found shape {near.shape}"
+        )
+    near = np.broadcast_to(near, (count,))
     left, right = int((near == LEFT).sum()), int((near == RIGHT).sum())
     if left == right:
         return 0

@@ -163,6 +163,8 @@ def test_standing_and_short_or_incomplete_input_are_left_alone(walk):
     assert fill_hidden_leg(angles, LEFT, FarLegConfig(enabled=False))[1].skipped == ("disabled",)
     knees_only = JointAngles(angles.values[:, 2:], times=angles.times, columns=KNEES)
     assert "needs columns" in fill_hidden_leg(knees_only, LEFT)[1].skipped[0]
+    with pytest.raises(ValidationError, match=r"near_side: expected one value or \d+ .* found shape \(5,\)"):
+        fill_hidden_leg(angles, np.ones(5))
 
 
 def test_every_fill_is_reported_and_lowers_the_confidence(walk):
