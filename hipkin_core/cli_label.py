@@ -82,6 +82,7 @@ PAPER_PRESET: dict[str, Any] = {
     "filter": {"name": "savgol", "params": {"window": 50, "polyorder": 4}},
     "batch_size": 8,
     "leg_identity": "model",  # the paper has no leg-identity step; --leg-identity continuity adds it
+    "far_leg": {"enabled": False},  # nor a hidden-leg fill; --far-leg on adds it
 }
 PRESETS = {"default": DEFAULT_PRESET, "paper": PAPER_PRESET}
 
@@ -131,6 +132,14 @@ def label(
             "--leg-identity",
             help="continuity: undo the 2D model's left/right leg swaps by temporal continuity (the default "
             "preset's); model: keep its labels (the paper preset's).",
+        ),
+    ] = None,
+    far_leg: Annotated[
+        Optional[str],
+        typer.Option(
+            "--far-leg",
+            help="on: re-estimate the knee a side view hides at each crossing of the legs from a gait prior (the "
+            "default preset's; docs/label.md); off: keep the angles as extracted (the paper preset's).",
         ),
     ] = None,
     allow_random_weights: Annotated[
@@ -188,7 +197,7 @@ def label(
         if imu is not None or offset is not None:
             raise ValidationError("--imu/--offset: not yet with several videos; label, then hipkin sync")
         named = dict(zip(ROLES, (detector, tracker, pose2d, lifter, pose3d, angles, filter)))
-        chosen = build_config(preset, config, named, set_ or [], leg_identity=leg_identity)
+        chosen = build_config(preset, config, named, set_ or [], leg_identity=leg_identity, far_leg=far_leg)
         label_views(
             videos, out, chosen, calibration, cameras, video_offsets, angles_given=angles is not None,
             preset=None if config else preset, config=config, stride=stride, start=start, stop=stop,
@@ -200,7 +209,7 @@ def label(
         if imu is not None or offset is not None:
             raise ValidationError("--imu/--offset: one IMU session goes with one video; label a folder without them")
         named = dict(zip(ROLES, (detector, tracker, pose2d, lifter, pose3d, angles, filter)))
-        chosen = build_config(preset, config, named, set_ or [], leg_identity=leg_identity)
+        chosen = build_config(preset, config, named, set_ or [], leg_identity=leg_identity, far_leg=far_leg)
         if stride < 1:
             raise ValidationError(f"--stride: expected an integer >= 1, found {stride}")
         options = {"stride": stride, "start_s": start, "stop_s": stop, "overlay": overlay, "cache": cache}
@@ -212,7 +221,7 @@ def label(
         raise ValidationError("--offset: only meaningful with --imu SESSION (the clock the labels go onto)")
     imu_session = _read_imu(imu) if imu is not None else None  # a bad session is refused before any work
     named = dict(zip(ROLES, (detector, tracker, pose2d, lifter, pose3d, angles, filter)))
-    chosen = build_config(preset, config, named, set_ or [], leg_identity=leg_identity)
+    chosen = build_config(preset, config, named, set_ or [], leg_identity=leg_identity, far_leg=far_leg)
     if stride < 1:
         raise ValidationError(f"--stride: expected an integer >= 1, found {stride}")
     clip = VideoFile(video, stride=stride, start_s=start, stop_s=stop)
@@ -438,9 +447,10 @@ def build_config(
     sets: list[str],
     *,
     leg_identity: str | None = None,
+    far_leg: str | None = None,
 ) -> LabellingConfig:
-    """The chain's config: a preset or a TOML file, then stage names, ``--set`` parameters and
-    ``--leg-identity``."""
+    """The chain's config: a preset or a TOML file, then stage names, ``--set`` parameters,
+    ``--leg-identity`` and ``--far-leg``."""
     if config is not None:
         base = LabellingConfig.from_toml(config).model_dump()
     elif preset in PRESETS:
@@ -467,6 +477,10 @@ def build_config(
         if leg_identity not in ("continuity", "model"):
             raise ValidationError(f"--leg-identity {leg_identity!r}: expected continuity or model")
         base["leg_identity"] = leg_identity
+    if far_leg is not None:
+        if far_leg not in ("on", "off"):
+            raise ValidationError(f"--far-leg {far_leg!r}: expected on or off")
+        base["far_leg"] = {**base.get("far_leg", {}), "enabled": far_leg == "on"}
     try:
         return LabellingConfig.model_validate(base)
     except PydanticValidationError as error:
@@ -491,7 +505,10 @@ def build_chain(config: LabellingConfig, *, allow_random_weights: bool, registry
     """The chain of ``config``, each stage by name; stages whose weights are absent are refused, or with
     ``allow_random_weights`` built with stand-in weights (recorded in the returned notes)."""
     stages, notes = build_stage_entries(config, ROLES, allow_random_weights=allow_random_weights, registry=registry)
-    return LabellingChain(batch_size=config.batch_size, leg_identity=config.leg_identity, **stages), notes
+    chain = LabellingChain(
+        batch_size=config.batch_size, leg_identity=config.leg_identity, far_leg=config.far_leg, **stages
+    )
+    return chain, notes
 
 
 def build_stage_entries(

@@ -329,3 +329,27 @@ def test_imu_options_are_checked_before_work(walk, tmp_path, capsys):
     code, text = run([video, "--out", tmp_path / "labels", *TOYS, "--imu", tmp_path / "none.csv"], capsys)
     assert code == 1 and "none" in text and "Traceback" not in text, text
     assert not (tmp_path / "labels").exists()
+
+
+def test_the_far_leg_fill_comes_from_the_preset_the_config_or_the_flag_and_reaches_the_chain(walk, tmp_path, capsys):
+    from hipkin_core.cli_label import build_config
+    from hipkin_core.errors import ValidationError
+
+    assert build_config("default", None, {}, []).far_leg.enabled is True
+    assert build_config("paper", None, {}, []).far_leg.enabled is False  # the paper has no such step
+    assert build_config("paper", None, {}, [], far_leg="on").far_leg.enabled is True
+    with pytest.raises(ValidationError, match="--far-leg 'maybe': expected on or off"):
+        build_config("default", None, {}, [], far_leg="maybe")
+    config = tmp_path / "chain.toml"
+    config.write_text('detector = "toy-blobs"\npose2d = "toy-dots"\nangles = "sagittal-2d"\n[far_leg]\nwindow = 0.1\n')
+    assert build_config("default", config, {}, []).far_leg.window == 0.1
+    assert build_config("default", config, {}, [], far_leg="off").far_leg.model_dump() == {
+        **build_config("default", config, {}, []).far_leg.model_dump(),
+        "enabled": False,
+    }
+    video, _ = walk
+    for flag, recorded in (("on", True), ("off", False)):
+        out = tmp_path / f"labels-{flag}"
+        code, text = run([video, "--out", out, *TOYS, "--far-leg", flag, "--no-overlay"], capsys)
+        assert code == 0, text
+        assert ("far_leg" in json.loads((out / "provenance.json").read_text())) is recorded
