@@ -17,8 +17,11 @@ Prints one table per base and ratio: mean ± SD over subjects, and the reduction
 subject-mean RMSE, as the study reports it). Everything expensive (subjects, bases, SK models, each
 variant's score) is cached under ``--cache`` (default /tmp/M), so adding a variant reruns only it.
 
-Usage: ``python benchmarks/adapter_methods.py [--variants default,l2sp-0.01,...] [--bases loso,pretrained]
-[--ratios 0.02,0.06]``; ``--list`` prints the variants.
+Each variant is scored as the mean over the adapter seeds ``--seeds`` (0, 1, 2: seed noise alone moves a
+4-subject mean by ≈ 0.1°); "beats old-default" counts the subjects on which it does.
+
+Usage: ``python benchmarks/adapter_methods.py [--variants default,l2sp-0.1,...] [--bases loso,pretrained]
+[--ratios 0.02,0.06] [--seeds 0,1,2]``; ``--list`` prints the variants.
 """
 
 from __future__ import annotations
@@ -43,22 +46,26 @@ from hipkin_plugins.experiments.personalisation import improvement, prepare_subj
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_line  # noqa: E402
 
-#: Adapter variants: name -> parameters of the ``transfer`` adapter (on top of seed and num_threads).
+#: The adapter as it was before this comparison: plain fine-tuning, no anchor, no rotation.
+OLD = {"lr": 1e-3, "max_epochs": 40, "anchor": 0.0, "wise_alpha": 1.0, "soup": 1, "augment_rotation_deg": 0.0}
+#: Adapter variants: name -> parameters of the ``transfer`` adapter; each is OLD with one change, except
+#: ``default`` (the adapter's defaults today); ``--seeds`` adds the seed.
 VARIANTS: dict[str, dict[str, Any]] = {
+    "old-default": OLD,
     "default": {},
-    "old-default": {"strategy": "fine-tune", "lr": 1e-3, "max_epochs": 40, "anchor": 0.0, "wise_alpha": 1.0},
-    "head": {"strategy": "head"},
-    "lr3e-4": {"lr": 3e-4},
-    "ep15": {"max_epochs": 15},
-    "l2sp-0.01": {"anchor": 0.01},
-    "l2sp-0.1": {"anchor": 0.1},
-    "l2sp-1": {"anchor": 1.0},
-    "wise-0.5": {"wise_alpha": 0.5},
-    "wise-0.7": {"wise_alpha": 0.7},
-    "rot15": {"augment_rotation_deg": 15.0},
-    "soup3": {"soup": 3},
-    "l2sp-0.1+wise-0.7": {"anchor": 0.1, "wise_alpha": 0.7},
-    "knees": {"joints": ["left_knee_flexion", "right_knee_flexion"]},
+    "head": {**OLD, "strategy": "head"},
+    "lr3e-4": {**OLD, "lr": 3e-4},
+    "lr3e-3": {**OLD, "lr": 3e-3},
+    "ep100": {**OLD, "max_epochs": 100},
+    "bs8": {**OLD, "batch_size": 8},
+    "wise-0.5": {**OLD, "wise_alpha": 0.5},
+    "soup3": {**OLD, "soup": 3},
+    "knees": {**OLD, "joints": ["left_knee_flexion", "right_knee_flexion"]},
+    "rot15": {**OLD, "augment_rotation_deg": 15.0},
+    "rot30": {**OLD, "augment_rotation_deg": 30.0},
+    **{f"l2sp-{a:g}": {**OLD, "anchor": a} for a in (0.01, 0.03, 0.1)},
+    **{f"l2sp-{a:g}+rot30": {**OLD, "anchor": a, "augment_rotation_deg": 30.0} for a in (0.01, 0.03, 0.1, 0.3, 1.0)},
+    "l2sp-0.03+rot15+soup3": {**OLD, "anchor": 0.03, "augment_rotation_deg": 15.0, "soup": 3},
 }
 
 
@@ -79,8 +86,14 @@ def cached(path: Path, make, *, save=None, load=None):
     return value
 
 
-def score(model, session) -> float:
-    return float(np.nanmean(evaluate(model, [session], name="x").scores[0].rmse))
+def score(model, session) -> list[float]:
+    """RMSE (deg) per angle (L hip, R hip, L knee, R knee) on ``session``'s ground truth."""
+    return [float(v) for v in evaluate(model, [session], name="x").scores[0].rmse]
+
+
+def mean_of(values) -> float:
+    """The subject-mean of per-subject scores (a score: per-angle RMSEs, or their mean in older caches)."""
+    return float(np.mean([np.mean(v) for v in values]))
 
 
 def main() -> None:
@@ -90,7 +103,8 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=50)
     parser.add_argument("--ratios", default="0.02,0.06")
     parser.add_argument("--bases", default="loso,pretrained")
-    parser.add_argument("--variants", default="old-default,default")
+    parser.add_argument("--variants", default="old-default,default,l2sp-0.03+rot30,rot30")
+    parser.add_argument("--seeds", default="0,1,2", help="adapter seeds; each variant's score is their mean")
     parser.add_argument("--cache", type=Path, default=Path("/tmp/M"))
     parser.add_argument("--list", action="store_true")
     args = parser.parse_args()
@@ -134,11 +148,13 @@ def main() -> None:
         else:
             parser.error(f"--bases: expected loso or pretrained, found {base!r}")
     variants = [v for v in args.variants.split(",") if v]
+    seeds = [int(seed) for seed in args.seeds.split(",")]
     unknown = sorted(set(variants) - set(VARIANTS))
     if unknown:
         parser.error(f"--variants: unknown {unknown}; --list shows them")
     for ratio in (float(r) for r in args.ratios.split(",")):
-        rows: dict[str, dict[str, float]] = {}
+        rows: dict[str, dict[str, Any]] = {}
+        runs: dict[tuple[str, str, str], list] = {}
         for p in people:
             small, label_error = small_set_of(p.sk_vision, p.sk_truth, ratio, len(p.ab_train))
             sk = cached(
@@ -148,18 +164,19 @@ def main() -> None:
                 load=load,
             )
             rows.setdefault("SK→SK", {})[p.subject] = cached(
-                cache / f"score_sk_{p.subject}_r{ratio}.pkl", lambda sk=sk, p=p: score(sk, p.sk_test)
+                cache / f"angles_sk_{p.subject}_r{ratio}.pkl", lambda sk=sk, p=p: score(sk, p.sk_test)
             )
-            rows.setdefault("label RMSE", {})[p.subject] = float(np.nanmean(label_error))
+            rows.setdefault("label RMSE", {})[p.subject] = [float(v) for v in label_error]
             for base, models in bases.items():
                 model = models[p.subject]
                 rows.setdefault(f"{base}: AB→SK", {})[p.subject] = cached(
-                    cache / f"score_ab_{base}_{p.subject}.pkl", lambda model=model, p=p: score(model, p.sk_test)
+                    cache / f"angles_ab_{base}_{p.subject}.pkl", lambda model=model, p=p: score(model, p.sk_test)
                 )
-                for variant in variants:
-                    adapter = registry.get("adapter", "transfer", seed=0, num_threads=1, **VARIANTS[variant])
+                for variant, seed in ((v, s) for v in variants for s in seeds):
+                    adapter_params = {**VARIANTS[variant], "seed": seed, "num_threads": 1}
+                    adapter = registry.get("adapter", "transfer", **adapter_params)
                     key = json.dumps(adapter.get_params(), sort_keys=True).encode()
-                    path = cache / f"score_{base}_{p.subject}_r{ratio}_{hashlib.sha1(key).hexdigest()[:12]}.pkl"
+                    path = cache / f"angles_{base}_{p.subject}_r{ratio}_{hashlib.sha1(key).hexdigest()[:12]}.pkl"
 
                     def run(model=model, small=small, p=p, adapter=adapter):
                         started = time.perf_counter()
@@ -167,30 +184,43 @@ def main() -> None:
                         return score(adapted, p.sk_test), time.perf_counter() - started
 
                     rmse_deg, seconds = cached(path, run)
-                    rows.setdefault(f"{base}: {variant}", {})[p.subject] = rmse_deg
-                    rows.setdefault(f"{base}: {variant} s", {})[p.subject] = seconds
+                    runs.setdefault((base, variant, p.subject), []).append((rmse_deg, seconds))
+        for (base, variant, subject), results in runs.items():  # the mean over the adapter seeds
+            rows.setdefault(f"{base}: {variant}", {})[subject] = np.mean([r for r, _ in results], axis=0).tolist()
+            rows.setdefault(f"{base}: {variant} s", {})[subject] = float(np.mean([t for _, t in results]))
         print_table(ratio, rows, list(bases), variants)
 
 
-def print_table(ratio: float, rows: dict[str, dict[str, float]], bases: list[str], variants: list[str]) -> None:
-    sk = float(np.mean(list(rows["SK→SK"].values())))
-    print(f"\nratio {ratio}: label RMSE {np.mean(list(rows['label RMSE'].values())):.2f}° (vision labels, mean)")
-    print(f"{'model':34s} {'RMSE mean ± SD (deg)':>21s} {'vs AB %':>8s} {'vs SK %':>8s} {'adapt s':>8s}")
-    values = list(rows["SK→SK"].values())
-    print(f"{'SK→SK (from scratch)':34s} {np.mean(values):>13.2f} ± {np.std(values, ddof=1):.2f}")
+def print_table(ratio: float, rows: dict[str, dict[str, Any]], bases: list[str], variants: list[str]) -> None:
+    """Mean ± SD over subjects of the subject-mean RMSE, the per-angle means, and the reductions."""
+
+    def line(name: str, key: str, ab: float | None = None, reference: str | None = None) -> float:
+        values = list(rows[key].values())
+        per_subject = [float(np.mean(v)) for v in values]
+        mean, spread = float(np.mean(per_subject)), float(np.std(per_subject, ddof=1))
+        angles = " ".join(f"{a:5.2f}" for a in np.mean(np.array(values, dtype=float), axis=0))
+        versus_ab = f"{improvement(ab, mean):8.1f}" if ab is not None else " " * 8
+        versus_sk = f"{improvement(sk, mean):8.1f}" if key != "SK→SK" else " " * 8
+        seconds = rows.get(key + " s")
+        timing = f"{np.mean(list(seconds.values())):8.1f}" if seconds else " " * 8
+        paired = ""
+        if reference in rows and reference != key:  # subjects on which this variant beats the reference
+            wins = sum(np.mean(rows[key][s]) < np.mean(rows[reference][s]) for s in rows[key])
+            paired = f"  {wins}/{len(rows[key])}"
+        print(f"{name:34s} {mean:6.2f} ± {spread:4.2f}  {angles}  {versus_ab} {versus_sk} {timing}{paired}")
+        return mean
+
+    sk = mean_of(rows["SK→SK"].values())
+    print(f"\nratio {ratio}: {len(rows['SK→SK'])} subjects; RMSE (deg) on each subject's SK validation session")
+    header = "L hip R hip L kn. R kn."
+    columns = f"{'vs AB %':>8s} {'vs SK %':>8s} {'adapt s':>8s}  beats old-default"
+    print(f"{'model':34s} {'mean ± SD':>13s}  {header}  {columns}")
+    line("vision labels (labelled cycles)", "label RMSE")
+    line("SK→SK (from scratch)", "SK→SK")
     for base in bases:
-        ab_values = list(rows[f"{base}: AB→SK"].values())
-        ab = float(np.mean(ab_values))
-        line = f"{base + ': AB→SK':34s} {ab:>13.2f} ± {np.std(ab_values, ddof=1):.2f}"
-        print(f"{line} {'':>8s} {improvement(sk, ab):>8.1f}")
+        ab = line(f"{base}: AB→SK", f"{base}: AB→SK")
         for variant in variants:
-            values = list(rows[f"{base}: {variant}"].values())
-            mean = float(np.mean(values))
-            seconds = float(np.mean(list(rows[f"{base}: {variant} s"].values())))
-            print(
-                f"{base + ': AB+SK ' + variant:34s} {mean:>13.2f} ± {np.std(values, ddof=1):.2f} "
-                f"{improvement(ab, mean):>8.1f} {improvement(sk, mean):>8.1f} {seconds:>8.1f}"
-            )
+            line(f"{base}: AB+SK {variant}", f"{base}: {variant}", ab, f"{base}: old-default")
 
 
 if __name__ == "__main__":

@@ -40,7 +40,7 @@ def _weights(model) -> dict:
 
 
 def test_anchor_pulls_the_adapted_weights_toward_the_base(base, new_sessions):
-    free = TransferAdapter(**FAST).adapt(base, new_sessions)
+    free = TransferAdapter(**FAST, anchor=0.0).adapt(base, new_sessions)
     anchored = TransferAdapter(**FAST, anchor=10.0).adapt(base, new_sessions)
     assert 0 < _distance(anchored, base) < 0.5 * _distance(free, base)
 
@@ -70,11 +70,19 @@ def test_soup_averages_fine_tunes_with_consecutive_seeds(base, new_sessions):
 
 
 def test_rotation_augmentation_changes_the_adaptation_and_is_reproducible(base, new_sessions):
-    plain = _weights(TransferAdapter(**FAST).adapt(base, new_sessions))
+    plain = _weights(TransferAdapter(**FAST, augment_rotation_deg=0.0).adapt(base, new_sessions))
     rotated = _weights(TransferAdapter(**FAST, augment_rotation_deg=20.0).adapt(base, new_sessions))
     again = _weights(TransferAdapter(**FAST, augment_rotation_deg=20.0).adapt(base, new_sessions))
     assert any(not torch.equal(plain[k], rotated[k]) for k in plain)
     assert all(torch.equal(rotated[k], again[k]) for k in rotated)
+
+
+def test_rotation_defaults_to_the_base_models_own(base, new_sessions):
+    assert base.training_config.augment_rotation_deg == 30.0
+    default = TransferAdapter(**FAST).adapt(base, new_sessions)
+    explicit = _weights(TransferAdapter(**FAST, augment_rotation_deg=30.0).adapt(base, new_sessions))
+    assert all(torch.equal(w, explicit[k]) for k, w in _weights(default).items())
+    assert default.provenance_["adaptation"]["augment_rotation_deg"] is None
 
 
 def test_a_zero_penalty_leaves_training_bit_identical(base, new_sessions):

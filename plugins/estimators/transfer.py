@@ -40,6 +40,26 @@ base model's hips. The other outputs keep the base model's behaviour: their targ
 model's own estimates wherever an adapted joint is labelled (so the shared layers cannot drift them),
 and early stopping scores the adapted joints only.
 
+Regularisation against a few noisy labels — chosen on DEV subjects only (simulator seed 300, 4 subjects,
+leave-one-subject-out AB bases, ``benchmarks/adapter_methods.py``; never the study's seed 100):
+
+* ``anchor`` (default 0.1): L2-SP (Li, Grandvalet & Davoine 2018, "Explicit inductive bias for transfer
+  learning with convolutional networks"): ``anchor × Σ (w − w_base)²`` over the weights that adapt is
+  added to the loss, a pull toward the base weights instead of toward zero; 0 turns it off.
+* ``augment_rotation_deg`` (default None: the base model's own ``augment_rotation_deg``, 30° for the
+  TCN's default and the shipped models; 0 = off): the adaptation chunks get the base's random mounting
+  rotation, so adapting keeps the invariance the base was trained with (device effects stay off).
+* ``wise_alpha`` (default 1): WiSE-FT (Wortsman et al. 2022, "Robust fine-tuning of zero-shot models"):
+  the returned weights are ``w_base + wise_alpha × (w_adapted − w_base)``; 0 gives the base back exactly.
+* ``soup`` (default 1): a uniform "model soup" (Wortsman et al. 2022, "Model soups"): ``soup`` fine-tunes
+  with seeds ``seed, seed + 1, ...`` averaged weight by weight — still one network, ``soup`` × the time.
+
+Measured, subject-mean RMSE (deg) on the held-out SK validation sessions, mean of adapter seeds 0–2:
+ratio 0.02 (1 cycle per speed) the old default (no anchor, no rotation) 5.45, anchor 0.1 + rotation
+5.13 (SK→SK 6.15, AB→SK 8.33); ratio 0.06 (3 cycles per speed) 4.59 → 4.25 (SK→SK 5.21). WiSE-FT
+(alpha 0.5) and longer training (100 epochs, batch 8) were worse, a soup of 3 no better than one
+fine-tune with the anchor — so they stay off (docs/tcn.md has the table).
+
 The adapter uses only the TCN's public API (docs/tcn.md): :meth:`TcnEstimator.session_arrays` for the
 chunks, :meth:`~TcnEstimator.trained_network` for a copy of the weights to train, and
 :meth:`~TcnEstimator.with_network` to return the adapted model with its provenance.
@@ -92,10 +112,10 @@ class TransferAdapter(Adapter):
         confidence: Literal["weight", "mask", "ignore"] = "weight",
         min_confidence: float = 0.0,
         joints: Sequence[str] | None = None,
-        anchor: float = 0.0,
+        anchor: float = 0.1,
         wise_alpha: float = 1.0,
         soup: int = 1,
-        augment_rotation_deg: float = 0.0,
+        augment_rotation_deg: float | None = None,
     ):
         if strategy not in ("fine-tune", "head", "replay"):
             raise ValidationError(f"TransferAdapter.strategy: expected fine-tune, head or replay, found {strategy!r}")
@@ -136,12 +156,13 @@ class TransferAdapter(Adapter):
             raise ValidationError(f"TransferAdapter.wise_alpha: expected a number in [0, 1], found {wise_alpha!r}")
         if not (isinstance(soup, int) and soup >= 1):
             raise ValidationError(f"TransferAdapter.soup: expected an integer >= 1, found {soup!r}")
-        if not 0 <= augment_rotation_deg <= 45:
+        if augment_rotation_deg is not None and not 0 <= augment_rotation_deg <= 45:
             raise ValidationError(
-                f"TransferAdapter.augment_rotation_deg: expected a number in [0, 45], found {augment_rotation_deg!r}"
+                "TransferAdapter.augment_rotation_deg: expected None (the base model's own) or a number in [0, 45], "
+                f"found {augment_rotation_deg!r}"
             )
         self.anchor, self.wise_alpha, self.soup = float(anchor), float(wise_alpha), soup
-        self.augment_rotation_deg = float(augment_rotation_deg)
+        self.augment_rotation_deg = None if augment_rotation_deg is None else float(augment_rotation_deg)
 
     def get_params(self) -> dict[str, Any]:
         return {
@@ -249,7 +270,7 @@ class TransferAdapter(Adapter):
                 "seed": self.seed,
                 "validation_fraction": 0.0,
                 "validation_sessions": (),
-                "augment_rotation_deg": self.augment_rotation_deg,
+                "augment_rotation_deg": self._rotation_deg(base),
                 **NO_DEVICE_EFFECTS,
                 "progress": self.progress,
                 "num_threads": self.num_threads,
@@ -330,6 +351,12 @@ class TransferAdapter(Adapter):
             return None
         return train, validation
 
+    def _rotation_deg(self, base) -> float:
+        """The mounting rotation applied to the adaptation chunks: ``augment_rotation_deg``, or the base's own."""
+        if self.augment_rotation_deg is not None:
+            return self.augment_rotation_deg
+        return float(base.training_config.augment_rotation_deg)
+
     def _final(self, base, chunks: list, config):
         """The adapted network: ``soup`` fine-tunes (seeds ``seed``, ``seed + 1``, ...) averaged weight by
         weight, then moved ``wise_alpha`` of the way from the base weights toward that average."""
@@ -360,7 +387,7 @@ class TransferAdapter(Adapter):
 
         seed = self.seed if seed is None else seed
         network = base.trained_network()
-        degrees = self.augment_rotation_deg
+        degrees = self._rotation_deg(base)
         augmenter = RotationAugmenter(base.input_channels, degrees) if degrees else None
         with torch_settings(seed, self.num_threads):
             for parameter in network.blocks.parameters():
