@@ -66,6 +66,10 @@ VARIANTS: dict[str, dict[str, Any]] = {
     **{f"l2sp-{a:g}": {**OLD, "anchor": a} for a in (0.01, 0.03, 0.1)},
     **{f"l2sp-{a:g}+rot30": {**OLD, "anchor": a, "augment_rotation_deg": 30.0} for a in (0.01, 0.03, 0.1, 0.3, 1.0)},
     "l2sp-0.03+rot15+soup3": {**OLD, "anchor": 0.03, "augment_rotation_deg": 15.0, "soup": 3},
+    # refinements on top of today's default (anchor 0.1, the base's rotation)
+    "default+lr3e-3": {"lr": 3e-3},
+    "default+lr3e-3+l2sp-0.3": {"lr": 3e-3, "anchor": 0.3},
+    "default+soup3": {"soup": 3},
 }
 
 
