@@ -13,10 +13,12 @@ one by its own rule (on the Sports2D sample clip, the man on the box rather than
   image mode.
 * ``blazepose-3d`` (:class:`BlazePose3D`): world landmarks — metres, origin between the hips
   (``root_relative``), axes of the camera (x right, y down, z away from the camera); ``mode`` image or
-  video as above. ``unreliable_legs="drop"`` (default): in frames where BlazePose's own leg labels
-  are unreliable (its image legs exchanged by continuity, or merged; :mod:`hipkin_blazepose.legs`)
-  the world landmarks below the hips are NaN with score 0, and an :class:`UnreliableLegsWarning`
-  names the frames; ``"keep"`` leaves them as BlazePose gave them.
+  video as above. ``unreliable_legs="drop"``: in frames where BlazePose's own leg labels are
+  unreliable (its image legs exchanged by continuity, or merged; :mod:`hipkin_blazepose.legs`) the
+  world landmarks below the hips are NaN with score 0, and an :class:`UnreliableLegsWarning` names the
+  frames; ``"keep"`` leaves them as BlazePose gave them; ``"auto"`` (default): ``drop`` in image mode,
+  ``keep`` in video mode, where MediaPipe's tracking spreads a confusion over more frames than the
+  rule flags and dropping made the sample clip's knees worse (README).
 
 A frame where the track is lost, or where BlazePose finds nobody in the crop, is NaN with score 0.
 """
@@ -40,7 +42,7 @@ from hipkin_blazepose.legs import drop_lower_legs, unreliable_legs
 from hipkin_blazepose.runner import NUM_LANDMARKS, BlazePoseRunner, Landmarks, model_files
 
 MODES = ("image", "video")
-UNRELIABLE_LEGS = ("drop", "keep")
+UNRELIABLE_LEGS = ("auto", "drop", "keep")
 
 
 class UnreliableLegsWarning(UserWarning):
@@ -137,10 +139,16 @@ class _BlazePoseStage:
         }
 
 
+def _no_image_keypoints(frames: int) -> np.ndarray:
+    """(frames, 33, 3) image keypoints of nobody: NaN with score 0."""
+    out = np.full((frames, NUM_LANDMARKS, 3), np.nan)
+    out[..., 2] = 0.0
+    return out
+
+
 def _image_keypoints(found: tuple[SquareCrop, Landmarks] | None) -> np.ndarray:
     """(33, 3) x, y (image pixels), score; NaN with score 0 when nobody was found."""
-    out = np.full((NUM_LANDMARKS, 3), np.nan)
-    out[:, 2] = 0.0
+    out = _no_image_keypoints(1)[0]
     if found is not None:
         crop, landmarks = found
         out[:, :2] = crop.to_image(landmarks.image[:, :2])
@@ -192,8 +200,7 @@ class BlazePose2DVideo(BlazePose2D):
     mode: ClassVar[str] = "video"
 
     def estimate_video(self, video: Video, track: BoxTrack, *, batch_size: int = 16) -> Keypoints2D:
-        out = np.full((len(track), NUM_LANDMARKS, 3), np.nan)
-        out[..., 2] = 0.0
+        out = _no_image_keypoints(len(track))
         for frame, found in self._track_landmarks(video, track, "video"):
             out[frame.index] = _image_keypoints(found)
         return Keypoints2D(out, BLAZEPOSE33, fps=video.fps, image_size=track.image_size, times=track.times)
@@ -203,8 +210,8 @@ class BlazePose3D(_BlazePoseStage, MonocularPose3D):
     """BlazePose world landmarks (``blazepose33``; metres, hip-centred, camera axes) of the tracked
     subject from square crops of its boxes; ``mode`` ``image`` (each crop on its own) or ``video``
     (MediaPipe's tracking over the track). Scores are the landmarks' visibility. ``unreliable_legs``:
-    ``"drop"`` (default) or ``"keep"`` the world legs where BlazePose's leg labels are unreliable (module
-    docstring)."""
+    ``"drop"`` or ``"keep"`` the world legs where BlazePose's leg labels are unreliable, or ``"auto"``
+    (default): drop in image mode, keep in video mode (module docstring)."""
 
     output_layout = BLAZEPOSE33
     output_layouts = (BLAZEPOSE33,)
@@ -213,7 +220,7 @@ class BlazePose3D(_BlazePoseStage, MonocularPose3D):
         self,
         *,
         mode: str = "image",
-        unreliable_legs: str = "drop",
+        unreliable_legs: str = "auto",
         margin: float = 1.25,
         crop_size: int = 256,
         min_detection_confidence: float = 0.5,
@@ -239,17 +246,26 @@ class BlazePose3D(_BlazePoseStage, MonocularPose3D):
     def get_params(self) -> dict[str, Any]:
         return {"mode": self.mode, "unreliable_legs": self.unreliable_legs, **self._params()}
 
+    @property
+    def drops_unreliable_legs(self) -> bool:
+        """Whether :meth:`estimate_video` drops the world legs where the leg labels are unreliable:
+        ``unreliable_legs`` with ``"auto"`` resolved by ``mode`` (image: drop, video: keep)."""
+        if self.unreliable_legs == "auto":
+            return self.mode == "image"
+        return self.unreliable_legs == "drop"
+
     def estimate_video(self, video: Video, track: BoxTrack, keypoints2d: Keypoints2D | None = None) -> Keypoints3D:
         positions = np.full((len(track), NUM_LANDMARKS, 3), np.nan)
         scores = np.zeros((len(track), NUM_LANDMARKS))
-        image = np.full((len(track), NUM_LANDMARKS, 3), np.nan)
-        image[..., 2] = 0.0
+        # the image landmarks are needed only to find the unreliable frames
+        image = _no_image_keypoints(len(track)) if self.drops_unreliable_legs else None
         for frame, found in self._track_landmarks(video, track, self.mode):
             if found is not None:
                 positions[frame.index] = found[1].world
                 scores[frame.index] = found[1].image[:, 3]
-                image[frame.index] = _image_keypoints(found)
-        if self.unreliable_legs == "drop":
+                if image is not None:
+                    image[frame.index] = _image_keypoints(found)
+        if image is not None:
             legs = unreliable_legs(
                 Keypoints2D(image, BLAZEPOSE33, fps=video.fps, image_size=track.image_size, times=track.times)
             )

@@ -94,9 +94,9 @@ def fake_landmarks(stage: BlazePose3D, image: Keypoints2D):
     stage._track_landmarks = track_landmarks
 
 
-def run_stage(unreliable: str):
+def run_stage(unreliable: str, mode: str = "image"):
     image = walking_legs()
-    stage = BlazePose3D(unreliable_legs=unreliable)
+    stage = BlazePose3D(unreliable_legs=unreliable, mode=mode)
     fake_landmarks(stage, image)
     video = ArrayVideo(np.zeros((FRAMES, 8, 8, 3), np.uint8), fps=30.0)
     boxes = np.tile([0.0, 0.0, 8.0, 8.0], (FRAMES, 1))
@@ -117,10 +117,44 @@ def test_the_3d_stage_drops_the_world_legs_where_the_labels_are_unreliable_and_s
     assert np.isfinite(kept.positions).all()
 
 
+def dropped_frames(poses) -> list[int]:
+    return np.flatnonzero(np.isnan(poses.positions[:, lower_leg_joints(BLAZEPOSE33)]).all(axis=(1, 2))).tolist()
+
+
+def test_auto_drops_in_image_mode_and_keeps_in_video_mode():
+    with pytest.warns(UnreliableLegsWarning):
+        image_mode = run_stage("auto", "image")
+    assert dropped_frames(image_mode) == sorted([MERGED, CROSSING, *EXCHANGED])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        video_mode = run_stage("auto", "video")
+    assert np.isfinite(video_mode.positions).all()
+
+
+def test_an_explicit_rule_is_honoured_in_either_mode():
+    with pytest.warns(UnreliableLegsWarning):
+        assert dropped_frames(run_stage("drop", "video")) == sorted([MERGED, CROSSING, *EXCHANGED])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert np.isfinite(run_stage("keep", "image").positions).all()
+
+
+@pytest.mark.parametrize(("unreliable", "mode"), [("keep", "image"), ("auto", "video")])
+def test_keeping_the_legs_builds_no_image_landmarks(monkeypatch, unreliable, mode):
+    def no_image(found):
+        raise AssertionError("the image landmarks were built although the legs are kept")
+
+    monkeypatch.setattr("hipkin_blazepose.stages._image_keypoints", no_image)
+    assert np.isfinite(run_stage(unreliable, mode).positions).all()
+
+
 def test_the_3d_stage_refuses_an_unknown_unreliable_legs_rule():
-    with pytest.raises(ValidationError, match="BlazePose3D.unreliable_legs: expected one of drop, keep, found 'fix'"):
+    with pytest.raises(
+        ValidationError, match="BlazePose3D.unreliable_legs: expected one of auto, drop, keep, found 'fix'"
+    ):
         BlazePose3D(unreliable_legs="fix")
-    assert BlazePose3D().get_params()["unreliable_legs"] == "drop"
+    assert BlazePose3D().get_params()["unreliable_legs"] == "auto"
+    assert BlazePose3D().drops_unreliable_legs and not BlazePose3D(mode="video").drops_unreliable_legs
 
 
 def test_short_interior_gaps_are_bridged_linearly_and_long_ones_and_the_ends_are_not():
