@@ -3,6 +3,8 @@ rotation augmentation of the adaptation chunks; and the training loop's ``penalt
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -83,6 +85,17 @@ def test_rotation_defaults_to_the_base_models_own(base, new_sessions):
     explicit = _weights(TransferAdapter(**FAST, augment_rotation_deg=30.0).adapt(base, new_sessions))
     assert all(torch.equal(w, explicit[k]) for k, w in _weights(default).items())
     assert default.provenance_["adaptation"]["augment_rotation_deg"] is None
+    assert default.provenance_["adaptation"]["rotation_applied_deg"] == 30.0, "the rotation applied is recorded"
+    off = TransferAdapter(**FAST, augment_rotation_deg=0.0).adapt(base, new_sessions)
+    assert off.provenance_["adaptation"]["rotation_applied_deg"] == 0.0
+
+
+def test_provenance_records_every_soup_run(base, new_sessions):
+    one = TransferAdapter(**FAST, seed=3).adapt(base, new_sessions).provenance_["adaptation"]
+    assert [(r["seed"], r["epochs"]) for r in one["soup_runs"]] == [(3, 4)]
+    soup = TransferAdapter(**FAST, seed=3, soup=2).adapt(base, new_sessions).provenance_["adaptation"]
+    assert [(r["seed"], r["epochs"]) for r in soup["soup_runs"]] == [(3, 4), (4, 4)]
+    assert soup["seconds"] == pytest.approx(sum(r["seconds"] for r in soup["soup_runs"]))
 
 
 def test_a_zero_penalty_leaves_training_bit_identical(base, new_sessions):
@@ -103,3 +116,42 @@ def test_a_zero_penalty_leaves_training_bit_identical(base, new_sessions):
 def test_bad_regulariser_values_are_refused_by_name(name, value):
     with pytest.raises(ValidationError, match=name):
         TransferAdapter(**{name: value})
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "expected"),
+    [
+        ("anchor", "0.1", "a number"),
+        ("augment_rotation_deg", "5", "None or a number"),
+        ("wise_alpha", [0.5], "a number"),
+        ("soup", True, "an integer"),
+        ("soup", 2.0, "an integer"),
+        ("lr", False, "a number"),
+        ("patience", "8", "an integer"),
+        ("num_threads", 1.5, "None or an integer"),
+    ],
+)
+def test_a_parameter_of_the_wrong_type_is_refused_by_name(name, value, expected):
+    message = rf"TransferAdapter\.{name}: expected {expected}, found {re.escape(repr(value))}"
+    with pytest.raises(ValidationError, match=message):
+        TransferAdapter(**{name: value})
+
+
+def test_numpy_numbers_are_numbers():
+    adapter = TransferAdapter(anchor=np.float32(0.5), soup=np.int64(2))
+    assert adapter.anchor == 0.5 and adapter.soup == 2 and type(adapter.soup) is int
+
+
+def test_a_base_the_adapter_cannot_adapt_is_refused_by_name(new_sessions):
+    from hipkin_core.plugins import get
+
+    ridge = get("estimator", "ridge").fit(data.example_sessions(2, length=600))
+    adapter = TransferAdapter(**FAST)
+    for model, message in (
+        (ridge, r"cannot adapt a \w*Ridge\w*; expected a trained TcnEstimator"),
+        (TcnEstimator(**TINY), r"cannot adapt an untrained TcnEstimator"),
+    ):
+        with pytest.raises(ValidationError, match=message):
+            adapter.check_base(model)
+        with pytest.raises(ValidationError, match=message):
+            adapter.adapt(model, new_sessions)

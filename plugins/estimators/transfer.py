@@ -67,6 +67,7 @@ chunks, :meth:`~TcnEstimator.trained_network` for a copy of the weights to train
 
 from __future__ import annotations
 
+import numbers
 import os
 import warnings
 from collections.abc import Sequence
@@ -89,6 +90,28 @@ NO_DEVICE_EFFECTS = {
     "augment_gyro_noise_dps": 0.0,
     "augment_clip_prob": 0.0,
 }
+
+
+#: The parameters that take a whole number (the others of :func:`_check_types` take any real number).
+INTEGER_PARAMS = ("num_threads", "patience", "soup")
+#: The parameters that may be None (the base model's own / no override).
+OPTIONAL_PARAMS = ("num_threads", "truncate_prob", "augment_rotation_deg")
+
+
+def _check_types(**params: Any) -> None:
+    """Refuse a parameter of the wrong type by name before any range check: a number (never a bool, a
+    string or a list), a whole number for :data:`INTEGER_PARAMS`, None allowed for :data:`OPTIONAL_PARAMS`."""
+    for name, value in params.items():
+        if value is None and name in OPTIONAL_PARAMS:
+            continue
+        kind = numbers.Integral if name in INTEGER_PARAMS else numbers.Real
+        if isinstance(value, bool) or not isinstance(value, kind):
+            expected = "an integer" if kind is numbers.Integral else "a number"
+            if name in OPTIONAL_PARAMS:
+                expected = f"None or {expected}"
+            raise ValidationError(
+                f"TransferAdapter.{name}: expected {expected}, found {value!r} ({type(value).__name__})"
+            )
 
 
 class TransferAdapter(Adapter):
@@ -117,6 +140,11 @@ class TransferAdapter(Adapter):
         soup: int = 1,
         augment_rotation_deg: float | None = None,
     ):
+        _check_types(
+            lr=lr, max_epochs=max_epochs, batch_size=batch_size, chunk_s=chunk_s, replay_ratio=replay_ratio, seed=seed,
+            num_threads=num_threads, patience=patience, truncate_prob=truncate_prob, min_confidence=min_confidence,
+            anchor=anchor, wise_alpha=wise_alpha, soup=soup, augment_rotation_deg=augment_rotation_deg,
+        )  # fmt: skip
         if strategy not in ("fine-tune", "head", "replay"):
             raise ValidationError(f"TransferAdapter.strategy: expected fine-tune, head or replay, found {strategy!r}")
         if not (lr > 0 and max_epochs >= 1 and batch_size >= 1 and chunk_s > 0 and replay_ratio >= 0):
@@ -129,9 +157,9 @@ class TransferAdapter(Adapter):
         self.replay_data = None if replay_data is None else os.fspath(replay_data)
         if validation not in ("cycles", "none"):
             raise ValidationError(f"TransferAdapter.validation: expected 'cycles' or 'none', found {validation!r}")
-        if not (isinstance(patience, int) and patience >= 1):
+        if not patience >= 1:
             raise ValidationError(f"TransferAdapter.patience: expected an integer >= 1, found {patience!r}")
-        self.validation, self.patience = validation, patience
+        self.validation, self.patience = validation, int(patience)
         if truncate_prob is not None and not 0 <= truncate_prob <= 1:
             raise ValidationError(
                 f"TransferAdapter.truncate_prob: expected None or a number in [0, 1], found {truncate_prob!r}"
@@ -154,14 +182,14 @@ class TransferAdapter(Adapter):
             raise ValidationError(f"TransferAdapter.anchor: expected a number >= 0, found {anchor!r}")
         if not 0 <= wise_alpha <= 1:
             raise ValidationError(f"TransferAdapter.wise_alpha: expected a number in [0, 1], found {wise_alpha!r}")
-        if not (isinstance(soup, int) and soup >= 1):
+        if not soup >= 1:
             raise ValidationError(f"TransferAdapter.soup: expected an integer >= 1, found {soup!r}")
         if augment_rotation_deg is not None and not 0 <= augment_rotation_deg <= 45:
             raise ValidationError(
                 "TransferAdapter.augment_rotation_deg: expected None (the base model's own) or a number in [0, 45], "
                 f"found {augment_rotation_deg!r}"
             )
-        self.anchor, self.wise_alpha, self.soup = float(anchor), float(wise_alpha), soup
+        self.anchor, self.wise_alpha, self.soup = float(anchor), float(wise_alpha), int(soup)
         self.augment_rotation_deg = None if augment_rotation_deg is None else float(augment_rotation_deg)
 
     def get_params(self) -> dict[str, Any]:
@@ -245,10 +273,7 @@ class TransferAdapter(Adapter):
     def adapt(
         self, base: Estimator, sessions: Sequence[Session], *, replay_sessions: Sequence[Session] = ()
     ) -> Estimator:
-        from hipkin_plugins.estimators.tcn.estimator import TcnEstimator
-
-        if not isinstance(base, TcnEstimator) or not base.is_fitted:
-            raise ValidationError(f"TransferAdapter.adapt: needs a trained TcnEstimator, found {base!r}")
+        self.check_base(base)
         replay_sessions = list(replay_sessions) or (self._replay_data_sessions() if self.strategy == "replay" else [])
         if self.strategy == "replay" and not replay_sessions:
             raise ValidationError(
@@ -286,7 +311,7 @@ class TransferAdapter(Adapter):
                 _, selection = self._train(base, self._with_replay(train_chunks, pool, rng), validation, config)
                 config = config.model_copy(update={"max_epochs": selection.best_epoch})
         chunks = self._with_replay(new_chunks, pool, rng)
-        network, history = self._final(base, chunks, config)
+        network, history, runs = self._final(base, chunks, config)
         labelled = int(sum(c.mask().any(axis=0).sum() for c in new_chunks))
         return base.with_network(
             network,
@@ -303,10 +328,30 @@ class TransferAdapter(Adapter):
                     "replay_chunks": len(chunks) - len(new_chunks),
                     "seconds": history.seconds + (selection.seconds if selection is not None else 0.0),
                     "epochs": len(history.epochs),
+                    "rotation_applied_deg": self._rotation_deg(base),
+                    "soup_runs": runs,
                     "selection": None if selection is None else selection.to_dict(),
                 },
             },
         )
+
+    def check_base(self, base: Estimator) -> None:
+        """Refuse a base model this adapter cannot adapt — anything but a trained TCN (e.g. a ridge model
+        or an untrained TCN) — with a :class:`ValidationError` naming it; called by :meth:`adapt`, and by a
+        caller that wants to refuse the base before any other work (``hipkin experiment paper --base``)."""
+        try:
+            from hipkin_plugins.estimators.tcn.estimator import TcnEstimator
+        except ImportError as exc:  # no torch: no TCN could have been loaded either
+            raise ValidationError(
+                f"TransferAdapter: adapting needs torch (pip install 'hipkin[train]'): {exc}"
+            ) from None
+        if not isinstance(base, TcnEstimator):
+            raise ValidationError(
+                f"TransferAdapter: cannot adapt a {type(base).__name__}; expected a trained "
+                "TcnEstimator (a TCN model file, e.g. one `hipkin train --estimator tcn` wrote)"
+            )
+        if not base.is_fitted:
+            raise ValidationError("TransferAdapter: cannot adapt an untrained TcnEstimator; expected a trained one")
 
     def _with_replay(self, chunks: list, pool: list, rng: np.random.Generator) -> list:
         """``chunks`` plus ``replay_ratio`` × as many chunks of the base model's data (strategy replay)."""
@@ -359,13 +404,17 @@ class TransferAdapter(Adapter):
 
     def _final(self, base, chunks: list, config):
         """The adapted network: ``soup`` fine-tunes (seeds ``seed``, ``seed + 1``, ...) averaged weight by
-        weight, then moved ``wise_alpha`` of the way from the base weights toward that average."""
+        weight, then moved ``wise_alpha`` of the way from the base weights toward that average; the
+        history of the first run (its seconds: those of all runs), and each run's seed, epochs and seconds."""
         import torch
 
         runs = [self._train(base, chunks, [], config, seed=self.seed + k) for k in range(self.soup)]
+        summary = [
+            {"seed": self.seed + k, "epochs": len(h.epochs), "seconds": h.seconds} for k, (_, h) in enumerate(runs)
+        ]
         network, history = runs[0]
         if self.soup == 1 and self.wise_alpha == 1.0:
-            return network, history
+            return network, history, summary
         start = base.trained_network().state_dict()
         states = [n.state_dict() for n, _ in runs]
         merged = {}
@@ -377,7 +426,7 @@ class TransferAdapter(Adapter):
             merged[name] = torch.lerp(value, mean, self.wise_alpha)
         network.load_state_dict(merged)
         history.seconds = sum(h.seconds for _, h in runs)
-        return network, history
+        return network, history, summary
 
     def _train(self, base, chunks: list, validation: list, config, *, seed: int | None = None):
         """A copy of the base network trained on ``chunks`` (early stopping on ``validation`` if any),
