@@ -9,10 +9,11 @@ angles alone (any extractor, 2D or 3D, any model), with the near side of the vie
 
 1. **Crossings** are where the thighs pass each other: the sign changes of left − right hip flexion,
    with hysteresis (the difference must reach ``margin_deg`` on each side, so jitter about zero is
-   one crossing). The leg whose hip flexion overtakes the other's is the **swing** leg there; the
-   other is in stance. Consecutive crossings must alternate the swing leg, as in walking; the
-   **stride** ``T`` is twice their median spacing (``min_stride_s``..``max_stride_s``, else the
-   clip is not taken for walking and nothing is changed).
+   one crossing, and the passage from one margin to the other must take at most ``max_pass`` of a
+   stride, so a gap in the track is no crossing). The leg whose hip flexion overtakes the other's is
+   the **swing** leg there; the other is in stance. Consecutive crossings must alternate the swing
+   leg, as in walking; the **stride** ``T`` is twice their median spacing (``min_stride_s``..
+   ``max_stride_s``, else the clip is not taken for walking and nothing is changed).
 2. **The window** of a crossing is ``window`` × ``T`` either side of it (a stride fraction, so it
    scales with cadence); its **anchors** are the frames just outside it.
 3. **The stance knee** inside the window: a linear bridge between its anchor values — a stance knee
@@ -23,11 +24,12 @@ angles alone (any extractor, 2D or 3D, any model), with the near side of the vie
    knee's swing at the neighbouring crossings where the near leg swings, aligned on those crossings
    (the previous and next one averaged where both exist) — the other leg half a stride away —
    scaled to the far knee: gain = the far knee's spread over the near knee's (standard deviations
-   of their whole courses, each smoothed over a tenth of a stride; clipped to [0, ``max_gain``]),
-   offset = the difference of their means, then a linear ramp so it meets the far knee's anchor
-   values. The hidden swings shrink the far knee's spread, so the scale is estimated again with
-   them filled (three rounds). So a far knee with its own, smaller range (a braced knee) keeps its
-   own range: the prior's *shape* comes from the near leg, its *size* from the far one.
+   of their whole courses after the stance bridging of step 3, each smoothed over a tenth of a
+   stride; clipped to [0, ``max_gain``]), then a linear ramp so it meets the far knee's anchor
+   values — the ramp alone sets the fill's level (a constant offset would cancel in it). The hidden
+   swings shrink the far knee's spread, so the gain is estimated again with them filled (three
+   rounds). So a far knee with its own, smaller range (a braced knee) keeps its own range: the
+   prior's *shape* comes from the near leg, its *size* from the far one.
 5. **Only where the model is confused**: a window is re-estimated only where the model's knee peak in
    it departs by more than ``confused_deg`` the way the confusion moves it — the stance knee above
    the bridge, the far swing knee below the near leg's swing (unscaled: by symmetry, a far knee that
@@ -40,15 +42,19 @@ crossing, tapering over ±0.2 s, as measured on the clip), for the lowest knee e
 on exact keypoints; ``tests/test_far_leg.py`` and docs/label.md have the numbers.
 
 The near side comes from the label confidence's near-side cue (:func:`hipkin_core.label_confidence.near_side`:
-3D depth where a lifter ran, else the keypoint scores); without one (a frontal view) no far leg is
-filled, only stance knees are bridged. Nothing is silent: :class:`FarLegReport` lists every filled
-span (side, role, frames, times, and for a far swing the fitted gain); the labelling chain puts it
-in the provenance, warns, and the label confidence lowers the filled samples (``filled_factor``).
+3D depth where a lifter ran, else the keypoint scores), decided **per crossing** from the frames of
+its window and anchors (so a there-and-back walk, whose near side flips at the turn, is filled on
+both legs): the side all its known frames show, if they are most of its frames. A crossing whose
+near side is unknown (a frontal view, no cue) or mixed (both sides in its window, e.g. at the turn)
+gets no far-swing fill, only its stance knee bridged, and is reported. Nothing is silent:
+:class:`FarLegReport` lists every filled span (side, role, frames, times, and for a far swing the
+fitted gain) and every window skipped with the reason; the labelling chain puts it in the
+provenance, warns, and the label confidence lowers the filled samples (``filled_factor``).
 
 Limits: it assumes walking in a side view (thighs crossing twice a stride); the knees are filled,
 the hips are not (at a crossing the thighs are together, so a blend of the two changes little). Where
-a window lacks an anchor, or the near leg has no clean swing within a stride to borrow, the window
-is left as the model gave it (and reported as skipped).
+a window lacks an anchor or the model's knee there, or the near leg has no clean swing within a
+stride to borrow, the window is left as the model gave it (and reported as skipped).
 """
 
 from __future__ import annotations
@@ -58,7 +64,7 @@ from dataclasses import dataclass, replace
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from hipkin_core.containers import JointAngles
 from hipkin_core.errors import ValidationError
@@ -86,6 +92,8 @@ class FarLegConfig(BaseModel):
     )
     confused_deg: float = Field(
         default=12.0,
+        ge=-180.0,
+        le=180.0,
         description="a window is re-estimated only where the model's knee peak departs from the prior's by more "
         "than this, the way the confusion moves it (stance: more flexed, far swing: straighter); elsewhere the "
         "model saw the legs apart and is kept (a large negative value re-estimates every window)",
@@ -93,6 +101,19 @@ class FarLegConfig(BaseModel):
     max_gain: float = Field(default=1.5, gt=0, description="largest gain of the near-leg template for the far knee")
     min_stride_s: float = Field(default=0.6, gt=0, description="shortest stride taken for walking")
     max_stride_s: float = Field(default=2.5, gt=0, description="longest stride taken for walking")
+    max_pass: float = Field(
+        default=0.45,
+        gt=0,
+        le=0.5,
+        description="longest passage of left − right hip flexion from one margin to the other counted as a "
+        "crossing, as a fraction of the stride (longer, e.g. across a gap in the track, is none)",
+    )
+
+    @model_validator(mode="after")
+    def _stride_bounds(self) -> FarLegConfig:
+        if not self.min_stride_s < self.max_stride_s:
+            raise ValueError(f"min_stride_s ({self.min_stride_s}) must be below max_stride_s ({self.max_stride_s})")
+        return self
 
 
 @dataclass(frozen=True)
@@ -204,7 +225,8 @@ def fill_hidden_leg(
 ) -> tuple[JointAngles, FarLegReport]:
     """``angles`` with each crossing's stance knee bridged and the far swing knee filled from the near
     leg (module docstring), and the report. ``near_side``: per frame (or one value) :data:`LEFT`,
-    :data:`RIGHT` or 0 (unknown), as :func:`hipkin_core.label_confidence.near_side` gives it."""
+    :data:`RIGHT` or 0 (unknown), as :func:`hipkin_core.label_confidence.near_side` gives it; each
+    crossing's far side is decided from the frames of its window."""
     config = config or FarLegConfig()
     params = config.model_dump()
     needed = {f"{s}_{j}_flexion" for s in SIDES for j in ("hip", "knee")}
@@ -212,57 +234,93 @@ def fill_hidden_leg(
         return angles, FarLegReport(params, skipped=("disabled",))
     if not needed <= set(angles.columns):
         return angles, FarLegReport(params, skipped=(f"needs columns {sorted(needed)}; found {list(angles.columns)}",))
-    far = _far_side(near_side, len(angles))
-    crossings = thigh_crossings(angles, config.margin_deg)
-    report = FarLegReport(params, SIDES[0 if far == LEFT else 1] if far else None)
-    stride = _stride(crossings)
+    near = _near_per_frame(near_side, len(angles))
+    # the stride from a lenient pass (the longest passage a walk within the stride bounds can have), then
+    # the crossings again with the passage bounded by that stride
+    stride = _stride(thigh_crossings(angles, config.margin_deg, config.max_pass * config.max_stride_s))
+    crossings = [] if stride is None else thigh_crossings(angles, config.margin_deg, config.max_pass * stride)
+    stride = None if stride is None else _stride(crossings)
+    report = FarLegReport(params)
     if stride is None or not config.min_stride_s <= stride <= config.max_stride_s:
         found = "fewer than 3 alternating thigh crossings" if stride is None else f"a stride of {stride:.2f} s"
         return angles, replace(report, skipped=(f"not taken for walking: {found}",))
     times = angles.times
     half = config.window * stride
-    windows = [(c, swing, _window(times, c, half)) for c, swing in crossings]
     values = np.array(angles.values, dtype=np.float64)
     knee = {side: angles.columns.index(f"{name}_knee_flexion") for side, name in ((LEFT, "left"), (RIGHT, "right"))}
+    windows: list[_Window] = []
     filled: list[FilledSpan] = []
-    skipped: list[str] = []
-    for crossing, swing, (start, stop) in windows:
+    skipped: list[str] = [] if near is not None else ["no near side: no far swing knee re-estimated"]
+    for crossing, swing in crossings:
+        start, stop = _window(times, crossing, half)
         if start < 1 or stop > len(times) - 2:
             skipped.append(f"crossing at {crossing:.3f} s: its window leaves the video")
             continue
-        name = f"{SIDES[0 if swing == RIGHT else 1]}_knee_flexion"  # the stance leg's
+        far, unsure = _window_far_side(near, start, stop)
+        if unsure:
+            skipped.append(f"crossing at {crossing:.3f} s: near side {unsure} in its window: far knee not re-estimated")
+        windows.append(_Window(crossing, swing, start, stop, far))
         if config.stance == "keep":
             continue
+        name = f"{_name(-swing)}_knee_flexion"  # the stance leg's
         done = _bridge(values[:, knee[-swing]], angles.values[:, knee[-swing]], start, stop, config.stance,
                        config.confused_deg)  # fmt: skip
         if done == "filled":
             filled.append(FilledSpan(name, "stance-bridge", start, stop, float(times[start]), float(times[stop])))
-        elif done == "no anchor":
-            skipped.append(f"crossing at {crossing:.3f} s: no anchor for the {name}")
-    if far:
-        spans, notes = _far_swings(angles, values, knee, far, windows, stride, config)
+        elif done != "agrees":
+            skipped.append(f"crossing at {crossing:.3f} s: {done} for the {name}")
+    bridged = values.copy()  # both far sides' fills see the same courses, whichever runs first
+    for far in sorted({w.far for w in windows if w.far and w.swing == w.far}):
+        spans, notes = _far_swings(times, bridged, values, knee, far, windows, stride, config)
         filled += spans
         skipped += notes
     filled.sort(key=lambda span: (span.start_frame, span.column))
+    far_sides = {_name(w.far) for w in windows if w.far}
+    far_side = far_sides.pop() if len(far_sides) == 1 else "mixed" if far_sides else None
     out = angles.replace(values=values)
-    return out, replace(report, stride_s=stride, crossings_s=tuple(c for c, _ in crossings), filled=tuple(filled),
-                      skipped=tuple(skipped))  # fmt: skip
+    return out, replace(report, far_side=far_side, stride_s=stride, crossings_s=tuple(c for c, _ in crossings),
+                        filled=tuple(filled), skipped=tuple(skipped))  # fmt: skip
 
 
-def _far_side(near_side: np.ndarray | int | None, count: int) -> int:
-    """The far side (LEFT/RIGHT): the other of the side nearer in most frames of ``near_side``; 0 if none."""
+@dataclass(frozen=True)
+class _Window:
+    """A crossing's window: frames ``start..stop``, the swing side there, the far side (0: unknown)."""
+
+    crossing: float
+    swing: int
+    start: int
+    stop: int
+    far: int
+
+
+def _name(side: int) -> str:
+    return SIDES[0 if side == LEFT else 1]
+
+
+def _near_per_frame(near_side: np.ndarray | int | None, count: int) -> np.ndarray | None:
+    """``near_side`` as (count,) LEFT/RIGHT/0 per frame; None where none was given."""
     if near_side is None:
-        return 0
+        return None
     near = np.asarray(near_side)
     if near.ndim > 1 or (near.ndim == 1 and near.shape != (count,)):
         raise ValidationError(
             f"fill_hidden_leg.near_side: expected one value or {count} (one per angle sample), found shape {near.shape}"
         )
-    near = np.broadcast_to(near, (count,))
-    left, right = int((near == LEFT).sum()), int((near == RIGHT).sum())
-    if left == right:
-        return 0
-    return RIGHT if left > right else LEFT
+    return np.broadcast_to(near, (count,))
+
+
+def _window_far_side(near: np.ndarray | None, start: int, stop: int) -> tuple[int, str]:
+    """The far side (LEFT/RIGHT) of the window ``start..stop`` and its anchors: the other of the side all
+    its known frames show, if they are most of its frames; else 0 and why (``"unknown"``, ``"mixed"``)."""
+    if near is None:
+        return 0, ""
+    part = near[start - 1 : stop + 2]
+    left, right = int((part == LEFT).sum()), int((part == RIGHT).sum())
+    if left and right:
+        return 0, f"mixed ({left} frames left, {right} right)"
+    if 2 * (left + right) <= part.size:
+        return 0, f"unknown ({part.size - left - right} of {part.size} frames)"
+    return (RIGHT if left else LEFT), ""
 
 
 def _stride(crossings: list[tuple[float, int]]) -> float | None:
@@ -285,49 +343,51 @@ def _window(times: np.ndarray, centre: float, half: float) -> tuple[int, int]:
 def _bridge(out: np.ndarray, model: np.ndarray, start: int, stop: int, how: str, confused: float) -> str:
     """Frames ``start..stop`` of ``out``: a linear bridge between the model's anchor values (the frames
     either side), or with ``how="lower"`` the lower of it and the model — where the model's peak in the
-    window is more than ``confused`` degrees above the bridge's. ``"filled"``, ``"agrees"`` (unchanged) or
-    ``"no anchor"`` (unchanged)."""
+    window is more than ``confused`` degrees above the bridge's. ``"filled"``, ``"agrees"`` (unchanged),
+    ``"no anchor"`` or ``"no model value in the window"`` (unchanged)."""
     before, after = model[start - 1], model[stop + 1]
     if not (np.isfinite(before) and np.isfinite(after)):
         return "no anchor"
+    inside = model[start : stop + 1]
+    if not np.isfinite(inside).any():
+        return "no model value in the window"
     weight = np.arange(1, stop - start + 2) / (stop - start + 2)
     bridge = before + (after - before) * weight
-    inside = model[start : stop + 1]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        excess = float(np.nanmax(inside) - np.nanmax(bridge))
-    if not excess > confused:
+    if not float(np.nanmax(inside) - np.max(bridge)) > confused:
         return "agrees"
     out[start : stop + 1] = np.fmin(bridge, inside) if how == "lower" else bridge
     return "filled"
 
 
 def _far_swings(
-    angles: JointAngles,
+    times: np.ndarray,
+    bridged: np.ndarray,
     values: np.ndarray,
     knee: dict[int, int],
     far: int,
-    windows: list[tuple[float, int, tuple[int, int]]],
+    windows: list[_Window],
     stride: float,
     config: FarLegConfig,
 ) -> tuple[list[FilledSpan], list[str]]:
-    """In ``values``, the far knee in the window of each crossing where it swings and the model is confused:
-    the near knee's swing at the neighbouring near-swing crossings (aligned on them), scaled by one gain
-    and offset (the knees' spreads and means), meeting the far knee's anchors by a linear ramp. The
-    spans and the windows skipped."""
-    times = angles.times
-    near_knee, far_knee = angles.values[:, knee[-far]], angles.values[:, knee[far]]
-    name = f"{SIDES[0 if far == LEFT else 1]}_knee_flexion"
+    """In ``values``, the ``far`` knee in the window of each crossing where it swings behind the near leg
+    and the model is confused: the near knee's swing at the neighbouring near-swing crossings of the same
+    near side (aligned on them), scaled by one gain (the knees' spreads in the ``bridged`` courses),
+    meeting the far knee's anchors by a linear ramp. The spans and the windows skipped."""
+    near_knee, far_knee = bridged[:, knee[-far]], bridged[:, knee[far]]
+    name = f"{_name(far)}_knee_flexion"
     todo, notes = [], []
-    for crossing, swing, (start, stop) in windows:
-        if swing != far or start < 1 or stop > len(times) - 2:
+    for w in windows:
+        if w.swing != far or w.far != far:
             continue
-        neighbours = [c for c, s, _ in windows if s == -far and abs(c - crossing) <= 0.75 * stride]
-        inside = _template(times, near_knee, crossing, neighbours, np.arange(start - 1, stop + 2))
-        if np.isnan(inside).any() or not np.isfinite(far_knee[[start - 1, stop + 1]]).all():
-            notes.append(f"crossing at {crossing:.3f} s: no clean near-leg swing or anchors for the {name}")
-            continue
-        todo.append((crossing, start, stop, inside))
+        neighbours = [o.crossing for o in windows if o.swing == -far and o.far == far
+                      and abs(o.crossing - w.crossing) <= 0.75 * stride]  # fmt: skip
+        inside = _template(times, near_knee, w.crossing, neighbours, np.arange(w.start - 1, w.stop + 2))
+        if np.isnan(inside).any() or not np.isfinite(far_knee[[w.start - 1, w.stop + 1]]).all():
+            notes.append(f"crossing at {w.crossing:.3f} s: no clean near-leg swing or anchors for the {name}")
+        elif not np.isfinite(far_knee[w.start : w.stop + 1]).any():
+            notes.append(f"crossing at {w.crossing:.3f} s: no model value in the window for the {name}")
+        else:
+            todo.append((w.start, w.stop, inside))
     # the two knees' whole courses, smoothed over a tenth of a stride so that noise does not count as range
     tenth = max(1, int(round(0.1 * stride / float(np.median(np.diff(times))))))
     smooth_near, smooth_far = _running_mean(near_knee, tenth), _running_mean(far_knee, tenth)
@@ -335,16 +395,11 @@ def _far_swings(
     x, y = smooth_near[both], smooth_far[both]
     if not todo or x.size < 8 or np.std(x) <= 0:
         return [], notes + ([f"too few knee samples to scale the near-leg template ({x.size})"] if todo else [])
-    # which windows: where the far knee is straighter than the near leg's swing (symmetry, gain 1)
-    level = float(np.mean(y) - np.mean(x))
     gain = float(np.clip(np.std(y) / np.std(x), 0.0, config.max_gain))
-    offset = float(np.mean(y) - gain * np.mean(x))
-    course, chosen = _far_fills(times, far_knee, todo, (gain, offset), level, config.confused_deg)
+    course, chosen = _far_fills(times, far_knee, todo, gain, config.confused_deg)
     for _ in range(_ROUNDS):  # the hidden swings count towards the far knee's spread: re-scale with them filled
-        smooth = _running_mean(course, tenth)[both]
-        gain = float(np.clip(np.std(smooth) / np.std(x), 0.0, config.max_gain))
-        offset = float(np.mean(smooth) - gain * np.mean(x))
-        course, chosen = _far_fills(times, far_knee, todo, (gain, offset), level, config.confused_deg)
+        gain = float(np.clip(np.std(_running_mean(course, tenth)[both]) / np.std(x), 0.0, config.max_gain))
+        course, chosen = _far_fills(times, far_knee, todo, gain, config.confused_deg)
     for start, stop in chosen:
         values[start : stop + 1, knee[far]] = course[start : stop + 1]
     spans = [FilledSpan(name, "far-swing", start, stop, float(times[start]), float(times[stop]), gain)
@@ -355,25 +410,22 @@ def _far_swings(
 def _far_fills(
     times: np.ndarray,
     far_knee: np.ndarray,
-    todo: list[tuple[float, int, int, np.ndarray]],
-    scale: tuple[float, float],
-    level: float,
+    todo: list[tuple[int, int, np.ndarray]],
+    gain: float,
     confused: float,
 ) -> tuple[np.ndarray, list[tuple[int, int]]]:
-    """The far knee's course with the template (× gain + offset, ``scale``) in each window where the
-    model's far knee peaks more than ``confused`` below the unscaled template (+ ``level``), and those
-    windows. Each fill meets the far knee's anchors by a linear ramp."""
+    """The far knee's course with the template × ``gain`` in each window where the model's far knee peaks
+    more than ``confused`` below the unscaled template, and those windows. Each fill meets the far knee's
+    anchors by a linear ramp, which sets its level."""
     course = far_knee.copy()
     chosen = []
-    for _, start, stop, inside in todo:
+    for start, stop, inside in todo:
         span = times[start - 1 : stop + 2]
         anchors = far_knee[[start - 1, stop + 1]]
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            deficit = float(np.nanmax(_meet(inside + level, anchors, span)) - np.nanmax(far_knee[start : stop + 1]))
+        deficit = float(np.max(_meet(inside, anchors, span)) - np.nanmax(far_knee[start : stop + 1]))
         if not deficit > confused:
             continue  # the model's far knee swings as far as the near one: it saw the leg
-        course[start : stop + 1] = _meet(scale[0] * inside + scale[1], anchors, span)
+        course[start : stop + 1] = _meet(gain * inside, anchors, span)
         chosen.append((start, stop))
     return course, chosen
 

@@ -435,10 +435,15 @@ def label_confidence(
     values = np.stack([per_joint[:, [joints.index(j) for j in dependencies[c]]].min(axis=1) for c in dependencies], 1)
     for column, mask in (filled or {}).items():
         mask = np.asarray(mask, dtype=bool)
-        if column not in dependencies or mask.shape != (len(times),):
+        if column not in dependencies:
             raise ValidationError(
-                f"label_confidence.filled[{column!r}]: expected one of the columns {list(dependencies)} with "
-                f"{len(times)} frame flags, found shape {mask.shape}"
+                f"label_confidence.filled[{column!r}]: expected one of the columns {list(dependencies)}, "
+                f"found {column!r}"
+            )
+        if mask.shape != (len(times),):
+            raise ValidationError(
+                f"label_confidence.filled[{column!r}]: expected {len(times)} frame flags (one per frame), "
+                f"found shape {mask.shape}"
             )
         values[mask, list(dependencies).index(column)] *= rule.filled_factor
     values = _running(values, _frames(rule.spread_s, times), "min") if rule.spread_s > 0 else values

@@ -231,6 +231,11 @@ class LegSwapWarning(UserWarning):
     or both labels lay on one leg (merged legs, reported, not corrected)."""
 
 
+class HiddenLegWarning(LegSwapWarning):
+    """The knee hidden at some crossings of the legs was re-estimated from a gait prior
+    (:mod:`hipkin_core.far_leg`); a :class:`LegSwapWarning`, so filters on leg warnings still catch it."""
+
+
 class SubjectAmbiguityWarning(UserWarning):
     """Another person ranked almost as high as the chosen subject: the labels may be of the wrong person."""
 
@@ -241,7 +246,10 @@ class VideoLabels:
 
     ``detections``: every frame's person detections (what the tracker chose from), for overlays and
     re-tracking with other settings without running the detector again. ``keypoints2d`` are after
-    the leg-identity correction, whose exchanges ``leg_identity`` lists."""
+    the leg-identity correction, whose exchanges ``leg_identity`` lists. ``unfiltered``: the angle
+    extractor's output as it came, before the hidden-leg fill (``far_leg``, which lists what it
+    changed) and before the filter — the plot's dots; in a multi-view run (no hidden-leg fill)
+    before the filter only."""
 
     angles: JointAngles
     unfiltered: JointAngles
@@ -664,7 +672,7 @@ class LabellingChain(PerViewChain):
                 f"({report.samples_filled} samples; far side {report.far_side or 'unknown'})"
             )
             warnings.warn(
-                f"{video.source}: {what} ({_spans(report.filled, about='far_leg')})", LegSwapWarning, stacklevel=3
+                f"{video.source}: {what} ({_spans(report.filled, about='far_leg')})", HiddenLegWarning, stacklevel=3
             )
         return filled, report
 
@@ -778,6 +786,7 @@ __all__ = [
     "build_stages",
     "view_record",
     "IdentitySwitchWarning",
+    "HiddenLegWarning",
     "LegSwapWarning",
     "SubjectAmbiguityWarning",
     "LabellingChain",

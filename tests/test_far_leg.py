@@ -189,8 +189,10 @@ def test_every_fill_is_reported_and_lowers_the_confidence(walk):
     assert lowered.values[frame, k] == pytest.approx(0.5 * plain.values[frame, k])
     untouched = ~masks[column]
     np.testing.assert_allclose(lowered.values[untouched, k], plain.values[untouched, k])
-    with pytest.raises(ValidationError, match=r"label_confidence.filled\['left_knee_flexion'\]"):
+    with pytest.raises(ValidationError, match=r"filled\['left_knee_flexion'\]: expected \d+ frame flags .* \(5,\)"):
         label_confidence(keypoints, columns=angles.columns, filled={"left_knee_flexion": masks[column][:5]})
+    with pytest.raises(ValidationError, match=r"filled\['left_ankle'\]: expected one of the columns .* found"):
+        label_confidence(keypoints, columns=angles.columns, filled={"left_ankle": masks[column]})
 
 
 def test_the_driver_fills_reports_and_can_be_switched_off():
@@ -198,7 +200,7 @@ def test_the_driver_fills_reports_and_can_be_switched_off():
     ``far_leg``, ``VideoLabels.far_leg`` and a warning say what it did; ``far_leg.enabled=False`` skips it."""
     import warnings
 
-    from hipkin_core.labelling import LabellingChain, LabellingConfig, LegSwapWarning
+    from hipkin_core.labelling import HiddenLegWarning, LabellingChain, LabellingConfig, LegSwapWarning
     from tests.fake_vision import BlobDetector, ColourDotPose, walking_video
 
     video, _, _ = walking_video()
@@ -213,7 +215,8 @@ def test_the_driver_fills_reports_and_can_be_switched_off():
         labels = LabellingChain(**stages, far_leg=FORCED).run(video)
     assert labels.far_leg is not None and labels.far_leg.filled
     assert labels.provenance["far_leg"]["samples_filled"] == labels.far_leg.samples_filled
-    assert any(issubclass(w.category, LegSwapWarning) and "gait prior" in str(w.message) for w in caught)
+    assert issubclass(HiddenLegWarning, LegSwapWarning)  # filters on leg warnings still catch it
+    assert any(w.category is HiddenLegWarning and "gait prior" in str(w.message) for w in caught)
     mask = labels.far_leg.masks(labels.angles)[labels.far_leg.filled[0].column]
     assert not np.array_equal(labels.angles.column(labels.far_leg.filled[0].column)[mask],
                               labels.unfiltered.column(labels.far_leg.filled[0].column)[mask])  # fmt: skip
@@ -251,3 +254,86 @@ def test_works_on_3d_angles_with_the_near_side_from_depth():
     assert report.far_side == "left" and any(span.role == "far-swing" for span in report.filled)
     for column in KNEES:
         assert _rmse(filled, truth, column) < 0.6 * _rmse(confused, truth, column), column
+
+
+def _confuse_angles(truth: JointAngles, far_at) -> JointAngles:
+    """``truth`` with the clip's confusion added to the angles at each thigh crossing (±0.2 s taper): the
+    stance knee drawn 60 % to the swing knee, and where the far leg (``far_at(time)``) swings, its knee
+    drawn 60 % to the near stance knee."""
+    values = np.array(truth.values)
+    knee = {LEFT: truth.columns.index("left_knee_flexion"), RIGHT: truth.columns.index("right_knee_flexion")}
+    for crossing, swing in thigh_crossings(truth, margin_deg=10.0):
+        weight = 0.6 * np.clip(1 - np.abs(truth.times - crossing) / 0.2, 0.0, None)
+        stance_knee, swing_knee = truth.values[:, knee[-swing]], truth.values[:, knee[swing]]
+        values[:, knee[-swing]] += weight * (swing_knee - stance_knee)
+        if swing == far_at(crossing):
+            values[:, knee[swing]] += weight * (stance_knee - swing_knee)
+    return truth.replace(values=values)
+
+
+def test_a_near_side_that_flips_mid_clip_fills_each_half_on_its_own_far_leg(walk):
+    """A there-and-back walk: the near side flips at the turn. Each crossing's far side comes from its own
+    window, so both halves are filled on their far leg; the crossing at the flip is mixed, and reported."""
+    ideal, _, extractor, _ = walk
+    truth = extractor.extract(ideal)
+    flip = [c for c, _ in thigh_crossings(truth, margin_deg=10.0) if c > 6.0][0]  # the turn, at a crossing
+    near = np.where(truth.times < flip, LEFT, RIGHT)
+    confused = _confuse_angles(truth, lambda t: RIGHT if t < flip else LEFT)
+    filled, report = fill_hidden_leg(confused, near)
+    assert report.far_side == "mixed"
+    far_swings = {(span.column, span.stop_s < flip) for span in report.filled if span.role == "far-swing"}
+    assert far_swings == {("right_knee_flexion", True), ("left_knee_flexion", False)}
+    assert any(f"crossing at {flip:.3f} s: near side mixed" in note for note in report.skipped)
+    for half in (truth.times < flip - 0.5, truth.times > flip + 0.5):
+        for column in KNEES:
+            error = {name: np.sqrt(np.nanmean((a.column(column) - truth.column(column))[half] ** 2))
+                     for name, a in (("before", confused), ("after", filled))}  # fmt: skip
+            assert error["after"] < 0.6 * error["before"], f"{column}: {error}"
+
+
+def _span_of(report, role: str, column: str):
+    return next(span for span in report.filled if span.role == role and span.column == column)
+
+
+def test_every_window_left_alone_is_reported(walk):
+    """No near side, a near side unknown in a window, and a window where the model lost the knee
+    (all NaN, e.g. frames a 3D model dropped) are each named in ``skipped``, never passed over silently."""
+    ideal, _, extractor, _ = walk
+    angles = extractor.extract(ideal)
+    crossings = len(thigh_crossings(angles, margin_deg=10.0))
+    assert "no near side" in fill_hidden_leg(angles, None, FORCED)[1].skipped[0]
+    unknown = fill_hidden_leg(angles, np.zeros(len(angles), dtype=np.int8), FORCED)[1]
+    assert sum("near side unknown" in note for note in unknown.skipped) >= crossings - 2  # all but the edges
+    _, forced = fill_hidden_leg(angles, LEFT, FORCED)
+    for role, column in (("far-swing", "right_knee_flexion"), ("stance-bridge", "left_knee_flexion")):
+        span = _span_of(forced, role, column)
+        values = np.array(angles.values)
+        values[span.start_frame : span.stop_frame + 1, angles.columns.index(column)] = np.nan
+        filled, report = fill_hidden_leg(angles.replace(values=values), LEFT, FORCED)
+        assert not any(s.start_frame == span.start_frame and s.column == column for s in report.filled)
+        assert [note for note in report.skipped if f"no model value in the window for the {column}" in note], (
+            report.skipped
+        )
+        assert np.isnan(filled.column(column)[span.start_frame : span.stop_frame + 1]).all()
+
+
+def test_a_slow_walk_with_small_hip_excursions_still_crosses():
+    """The passage allowed from one margin to the other scales with the stride (``max_pass``): a 2.4 s
+    stride whose thighs part by only ±12° takes 0.75 s between the ±10° margins, and is still walking."""
+    times = np.arange(0.0, 24.0, 1 / 30)
+    phase = 2 * np.pi * times / 2.4
+    values = np.stack([6 * np.sin(phase), -6 * np.sin(phase), 30 + 25 * np.sin(phase), 30 - 25 * np.sin(phase)], 1)
+    angles = JointAngles(values, times=times, columns=("left_hip_flexion", "right_hip_flexion", *KNEES))
+    _, report = fill_hidden_leg(angles, LEFT)
+    assert report.stride_s == pytest.approx(2.4, abs=0.05) and len(report.crossings_s) >= 18, report.skipped
+    assert len(thigh_crossings(angles, margin_deg=10.0)) == 0, "a fixed 0.5 s passage would see none"
+
+
+def test_the_config_refuses_reversed_stride_bounds_and_out_of_range_values():
+    import pydantic
+
+    with pytest.raises(pydantic.ValidationError, match=r"min_stride_s \(2.0\) must be below max_stride_s \(1.0\)"):
+        FarLegConfig(min_stride_s=2.0, max_stride_s=1.0)
+    for field, value in (("confused_deg", 400.0), ("confused_deg", -181.0), ("max_pass", 0.8), ("max_pass", 0.0)):
+        with pytest.raises(pydantic.ValidationError, match=field):
+            FarLegConfig(**{field: value})
