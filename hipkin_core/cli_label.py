@@ -201,7 +201,7 @@ def label(
         label_views(
             videos, out, chosen, calibration, cameras, video_offsets, angles_given=angles is not None,
             preset=None if config else preset, config=config, stride=stride, start=start, stop=stop,
-            allow_random_weights=allow_random_weights, force=force,
+            allow_random_weights=allow_random_weights, force=force, far_leg_given=far_leg == "on",
         )  # fmt: skip
         return
     video = videos[0]
@@ -568,15 +568,23 @@ def label_views(
     stop: float | None,
     allow_random_weights: bool,
     force: bool,
+    far_leg_given: bool = False,
 ) -> None:
     """``hipkin label V1 V2 ... --calibration CAMS.toml``: the multi-view chain
     (:class:`~hipkin_core.multiview.MultiViewLabellingChain`) into ``out``: labels.csv, labels.mot,
-    angles.png and provenance.json on the first video's clock (no overlay, no cache yet)."""
+    angles.png and provenance.json on the first video's clock (no overlay, no cache yet). It has no
+    hidden-leg fill (that is for one side view): ``--far-leg on`` (``far_leg_given``) is refused, a
+    fill enabled by the preset or config is noted as not run."""
     from hipkin_core.camera_calibration import load_cameras
     from hipkin_core.multiview import MULTIVIEW_ROLES, MultiViewLabellingChain
     from hipkin_core.triangulation import Triangulator
     from hipkin_core.video import VideoFile
 
+    if far_leg_given:
+        raise ValidationError(
+            "--far-leg on: the hidden-leg fill is for one side view and does not run on several VIDEOs "
+            "(triangulated, both legs seen); label each video alone for it, or leave --far-leg out"
+        )
     if calibration is None:
         raise ValidationError("several VIDEOs: give --calibration CAMS.toml (one camera per video), or label each")
     if len(videos) < 2:
@@ -602,7 +610,12 @@ def label_views(
         batch_size=chosen.batch_size, leg_identity=chosen.leg_identity, triangulator=Triangulator(), **stages
     )
     console.print(f"chain: {chain!r}; cameras: {', '.join(names or rig.names)}", highlight=False)
-    for note in [*(f"replaced for triangulation: {item}" for item in dropped), *notes["messages"]]:
+    skipped = ["far_leg (the hidden-leg fill is for one side view)"] if chosen.far_leg.enabled else []
+    for note in [
+        *(f"replaced for triangulation: {item}" for item in dropped),
+        *(f"not run on several views: {item}" for item in skipped),
+        *notes["messages"],
+    ]:
         console.print(f"[yellow]{escape(note)}[/]", highlight=False)
     with output_folder(out, force=force, what="labels folder") as tmp:
         started = time.perf_counter()

@@ -353,3 +353,7 @@ def test_the_far_leg_fill_comes_from_the_preset_the_config_or_the_flag_and_reach
         code, text = run([video, "--out", out, *TOYS, "--far-leg", flag, "--no-overlay"], capsys)
         assert code == 0, text
         assert ("far_leg" in json.loads((out / "provenance.json").read_text())) is recorded
+    # several videos are triangulated, with no hidden-leg fill: an explicit --far-leg on is refused before any work
+    code, text = run([video, video, "--out", tmp_path / "views", *TOYS, "--far-leg", "on"], capsys)
+    assert code == 1 and "--far-leg on: the hidden-leg fill is for one side view" in text, text
+    assert not (tmp_path / "views").exists()
