@@ -12,10 +12,15 @@ from hipkin_plugins.experiments.paper_options import label_path, parse_cycles, p
 from hipkin_plugins.experiments.paper_report import (
     PAPER_VS_AB,
     PAPER_VS_SK,
+    SWEEP_NAMES,
     adaptation_finding,
     approach_finding,
+    approach_sweep,
+    findings,
     knee_finding,
+    plot_sweep,
     pm,
+    sweep_means,
     sweep_table,
     worst_pairing_finding,
 )
@@ -59,6 +64,60 @@ def test_approach_finding_on_the_gap_between_the_sk_and_the_adapted_model():
     assert already.reproduced is False and "already" in already.evidence
     single = approach_finding([(0.06, 8.0)], [(0.06, 9.0)])
     assert single.reproduced is None and "not assessed" in single.line()
+
+
+def _sweep_rows(xs, key="ratio_requested"):
+    """Two subjects per sweep point; the SK model's gap to the adapted one closes from 3° to 0.5°."""
+    gaps = {0.02: 3.0, 0.06: 2.0, 0.2: 0.5, 1: 3.0, 2: 2.0, 3: 0.5}
+    return [
+        {"subject": s, key: x, "ratio": x, "labelled_samples": 100, "cycles_per_speed_min": 1,
+         "cycles_per_speed_max": 1, "label_rmse_deg": 5.0, "AB→SK_rmse_deg": 12.0,
+         "SK→SK_rmse_deg": 8.0 + gaps[x] + d, "AB+SK→SK_rmse_deg": 8.0 + d}
+        for x in xs for s, d in (("S01", 0.0), ("S02", 1.0))
+    ]  # fmt: skip
+
+
+def test_the_sweep_order_asked_changes_neither_the_verdict_nor_the_table_nor_the_plot(tmp_path, monkeypatch):
+    import hipkin_core.plots
+
+    forward, backward = _sweep_rows((0.02, 0.06, 0.2)), _sweep_rows((0.2, 0.02, 0.06))
+    for rows in (forward, backward):
+        assert sweep_means(rows, "ratio_requested", "SK→SK") == [(0.02, 11.5), (0.06, 10.5), (0.2, 9.0)]
+    verdicts = [
+        approach_finding(sweep_means(r, "ratio_requested", "SK→SK"), sweep_means(r, "ratio_requested", "AB+SK→SK"))
+        for r in (forward, backward)
+    ]
+    assert verdicts[0] == verdicts[1] and verdicts[0].reproduced is True and "closes by 83 %" in verdicts[0].evidence
+    shuffled = approach_finding([(0.2, 9.0), (0.02, 11.5)], [(0.02, 8.5), (0.2, 8.5)])
+    assert shuffled.reproduced is True and "(3.00° → 0.50°" in shuffled.evidence, "paired by x, not by position"
+    table = sweep_table(backward, "ratio_requested", "ratio", ["SK→SK"])
+    assert [line.split(" | ")[0] for line in table[2:]] == ["| 0.02", "| 0.06", "| 0.2"]
+    drawn = []
+    monkeypatch.setattr(hipkin_core.plots, "_save", lambda figure, path, plt: drawn.append(figure))
+    plot_sweep(backward, "ratio_requested", "ratio (%)", tmp_path / "sweep.png", scale=100.0)
+    lines = drawn[0].axes[0].get_lines()
+    assert lines and all(list(line.get_xdata()) == [2.0, 6.0, 20.0] for line in lines)
+
+
+def test_finding_d_falls_back_to_the_cycles_sweep_when_the_ratio_sweep_has_one_point():
+    cycles = _sweep_rows((3, 1, 2), "cycles_per_speed")
+    for ratio_rows in ((), _sweep_rows((0.06,))):
+        assert approach_sweep(ratio_rows, cycles) == (cycles, "cycles_per_speed")
+    ratios = _sweep_rows((0.02, 0.2))
+    assert approach_sweep(ratios, cycles) == (ratios, "ratio_requested"), "the ratio sweep first"
+    assert approach_sweep((), ()) == ((), "ratio_requested")
+    found = approach_finding(
+        sweep_means(cycles, "cycles_per_speed", "SK→SK"),
+        sweep_means(cycles, "cycles_per_speed", "AB+SK→SK"),
+        SWEEP_NAMES["cycles_per_speed"],
+    )
+    assert found.reproduced is True and "gap SK→SK − AB+SK→SK per cycles per speed: 1: +3.00°" in found.evidence
+    none = approach_finding([], [])
+    assert none.reproduced is None and "the sweep has 0 ratio values" in none.evidence
+    with pytest.raises(ValidationError, match=r"findings: x_key 'cycles': expected one of ratio_requested"):
+        findings({}, [], "cycles")
+    with pytest.raises(ValidationError, match=r"the SK points \[0.02\] and the adapted ones \[0.06\] differ"):
+        approach_finding([(0.02, 9.0)], [(0.06, 8.0)])
 
 
 def test_mean_and_sd_over_subjects_and_the_sweep_table():

@@ -105,8 +105,22 @@ def test_the_findings_follow_from_the_studys_numbers(study):
     verdict = "reproduced" if beats else "not reproduced"
     assert f"**AB+SK→SK beats the AB and the SK model on SK subjects** — {verdict}: " in findings
     assert "**AB+SK→SK (head) beats the AB and the SK model" in findings
-    assert "**the knee error is above the hip error** —" in findings
-    assert "**the SK model approaches the AB+SK model as the labelled data grow** —" in findings
+    joints = {}
+    for model in ("AB→AB", "AB→SK", "SK→SK", "AB+SK→SK"):
+        of = [r for r in rows if r["model"] == model]
+        joints[model] = {j: np.mean([float(r["rmse_deg"]) for r in of if j in r["column"]]) for j in ("hip", "knee")}
+    verdict = "reproduced" if all(j["knee"] > j["hip"] for j in joints.values()) else "not reproduced"
+    assert f"**the knee error is above the hip error** — {verdict}: " in findings
+    sweep = _rows(out / "ratio_sweep.csv")
+    gap = {}
+    for x in {float(r["ratio_requested"]) for r in sweep}:
+        at = [r for r in sweep if float(r["ratio_requested"]) == x]
+        sk, adapted = ([float(r[f"{m}_rmse_deg"]) for r in at] for m in ("SK→SK", "AB+SK→SK"))
+        gap[x] = np.mean(sk) - np.mean(adapted)
+    first, last = gap[min(gap)], gap[max(gap)]
+    verdict = "reproduced" if first > 0 and (first - last) / first >= 0.5 else "not reproduced"
+    assert f"**the SK model approaches the AB+SK model as the labelled data grow** — {verdict}: " in findings
+    assert "Judged on the main comparison (ratio 0.1) and the ratio sweep" in text
 
 
 @pytest.fixture(scope="module")
@@ -163,4 +177,22 @@ def test_a_base_model_that_does_not_read_the_simulated_sessions_is_refused(tmp_p
             run_paper_experiment(tmp_path / "study", **STUDY, base=str(tmp_path / name))
     with pytest.raises(ValidationError, match=r"--base tcn-sim-ab-onnx: an inference-only model"):
         run_paper_experiment(tmp_path / "study", **STUDY, base="tcn-sim-ab-onnx")
+    assert not (tmp_path / "study").exists(), "refused before any work"
+
+
+def test_a_base_the_adapter_cannot_adapt_is_refused_before_any_subject_is_simulated(tmp_path, monkeypatch):
+    from hipkin_core.plugins import get
+    from hipkin_core.testing import data
+
+    def no_simulation(*args, **kwargs):
+        raise AssertionError("a subject was simulated although the base cannot be adapted")
+
+    monkeypatch.setattr(personalisation, "prepare_subject", no_simulation)
+    monkeypatch.setattr(personalisation, "simulated_walk", no_simulation)
+    ridge = get("estimator", "ridge").fit(data.example_sessions(2))
+    path = tmp_path / "ridge.npz"
+    ridge.save(path)
+    expected = r"cannot adapt a \w+; expected a trained TcnEstimator"
+    with pytest.raises(ValidationError, match=rf"--base {re.escape(str(path))}: TransferAdapter: {expected}"):
+        run_paper_experiment(tmp_path / "study", **STUDY, base=str(path))
     assert not (tmp_path / "study").exists(), "refused before any work"

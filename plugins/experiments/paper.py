@@ -103,7 +103,8 @@ def run_paper_experiment(
     adapting = {"seed": seed, "num_threads": threads, **(adapter_params or {})}
     strategies = check_strategies(strategies, adapting)
     adapters = {s: StageFactory("adapter", "transfer", {**adapting, "strategy": s}, in_tasks) for s in strategies}
-    base_model = load_base(base, registry, seed=seed)  # checked before any work
+    main_adapter = registry.get("adapter", "transfer", **{**adapting, "strategy": strategies[0]})  # checks them
+    base_model = load_base(base, registry, seed=seed, adapter=main_adapter)  # checked before any work
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
 

@@ -16,9 +16,10 @@ from typing import Any
 
 import numpy as np
 
+from hipkin_core.errors import ValidationError
 from hipkin_core.evaluation import Evaluation
 from hipkin_plugins.experiments.paper_options import LOSO, describe_label_path
-from hipkin_plugins.experiments.paper_points import SK_PAIRINGS, StudyPoints, pairing, write_csv
+from hipkin_plugins.experiments.paper_points import SK_PAIRINGS, StudyPoints, amount_value, pairing, write_csv
 from hipkin_plugins.experiments.personalisation import PAIRINGS, concatenate, improvement, merge
 
 #: The paper's RMSE reductions of the AB+SK model on SK subjects: vs the AB model, vs the SK model (%).
@@ -26,6 +27,8 @@ PAPER_VS_AB = 9.7
 PAPER_VS_SK = 19.9
 #: Finding (d) counts as reproduced when the SK − AB+SK gap closes by at least this fraction over the sweep.
 APPROACH_CLOSED = 0.5
+#: The sweeps' x keys (columns of their CSVs) and the names the report gives them.
+SWEEP_NAMES = {"ratio_requested": "ratio", "cycles_per_speed": "cycles per speed"}
 
 
 def pm(values: Sequence[float], digits: int = 2) -> str:
@@ -84,11 +87,17 @@ def cost_lines(rows: Sequence[tuple[str, Sequence[float], Sequence[int | None]]]
     return lines
 
 
+def sweep_points(rows: Sequence[Mapping], x_key: str) -> list[Any]:
+    """The distinct ``x_key`` values of a sweep's rows, smallest first (whatever order they were asked in)."""
+    return sorted(dict.fromkeys(r[x_key] for r in rows))
+
+
 def sweep_table(rows: Sequence[Mapping], x_key: str, x_name: str, models: Sequence[str]) -> list[str]:
-    """A sweep (``ratio_sweep.csv`` / ``cycles_sweep.csv`` rows) as a table of mean ± SD over subjects."""
+    """A sweep (``ratio_sweep.csv`` / ``cycles_sweep.csv`` rows) as a table of mean ± SD over subjects,
+    smallest sweep point first."""
     header = [f"{x_name} asked", "ratio taken", "cycles per speed taken", "labelled samples", *models, "label RMSE"]
     lines = ["| " + " | ".join(header) + " |", "|---" * len(header) + "|"]
-    for x in dict.fromkeys(r[x_key] for r in rows):
+    for x in sweep_points(rows, x_key):
         at = [r for r in rows if r[x_key] == x]
         low, high = min(r["cycles_per_speed_min"] for r in at), max(r["cycles_per_speed_max"] for r in at)
         cells = [f"{x:g}", pm([r["ratio"] for r in at], 3), f"{low}" if low == high else f"{low}–{high}"]
@@ -100,10 +109,10 @@ def sweep_table(rows: Sequence[Mapping], x_key: str, x_name: str, models: Sequen
 
 
 def sweep_means(rows: Sequence[Mapping], x_key: str, model: str) -> list[tuple[float, float]]:
-    """``(x, mean RMSE over subjects of model)`` per sweep point, in order."""
+    """``(x, mean RMSE over subjects of model)`` per sweep point, smallest x first."""
     return [
         (float(x), float(np.mean([r[f"{model}_rmse_deg"] for r in rows if r[x_key] == x])))
-        for x in dict.fromkeys(r[x_key] for r in rows)
+        for x in sweep_points(rows, x_key)
     ]
 
 
@@ -112,7 +121,7 @@ def plot_sweep(rows: Sequence[Mapping], x_key: str, x_label: str, path: Path, *,
     from hipkin_core.plots import _pyplot, _save
 
     plt = _pyplot()
-    xs = list(dict.fromkeys(r[x_key] for r in rows))
+    xs = sweep_points(rows, x_key)
     figure, axis = plt.subplots(figsize=(6, 4))
     for key, label in (
         ("SK→SK_rmse_deg", "SK model"),
@@ -185,11 +194,18 @@ def approach_finding(
 ) -> Finding:
     """(d) The SK model approaches the adapted one as the labelled data grow: the gap SK − AB+SK, positive
     at the smallest sweep point, has closed by at least half at the largest (:data:`APPROACH_CLOSED`;
-    ``sk`` / ``adapted``: ``(x, RMSE)`` per point)."""
+    ``sk`` / ``adapted``: ``(x, RMSE)`` per point, in any order; both must hold the same points)."""
     claim = "the SK model approaches the AB+SK model as the labelled data grow"
+    adapted_at = dict(adapted)
+    if sorted(adapted_at) != sorted(x for x, _ in sk):
+        raise ValidationError(
+            f"approach_finding: the SK points {[x for x, _ in sk]} and the adapted ones {list(adapted_at)} differ; "
+            "expected the same sweep points"
+        )
     if len(sk) < 2:
-        return Finding(claim, None, f"the sweep has {len(sk)} {what} value; two or more are needed.")
-    gaps = [(x, s - a) for (x, s), (_, a) in zip(sk, adapted)]
+        plural = "" if len(sk) == 1 else "s"
+        return Finding(claim, None, f"the sweep has {len(sk)} {what} value{plural}; two or more are needed.")
+    gaps = [(x, s - adapted_at[x]) for x, s in sorted(sk)]
     first, last = gaps[0][1], gaps[-1][1]
     listed = ", ".join(f"{x:g}: {g:+.2f}°" for x, g in gaps)
     if first <= 0:
@@ -211,8 +227,11 @@ def findings(
     *,
     others: Sequence[Evaluation] = (),
 ) -> list[Finding]:
-    """The paper's four findings judged on the main comparison (``merged``: the four pairings) and a sweep;
-    (a) once per adapted model (``others``: the other strategies' AB+SK→SK)."""
+    """The paper's four findings judged on the main comparison (``merged``: the four pairings) and a sweep
+    (``sweep`` rows, swept along ``x_key``: ``ratio_requested`` or ``cycles_per_speed``); (a) once per
+    adapted model (``others``: the other strategies' AB+SK→SK)."""
+    if x_key not in SWEEP_NAMES:
+        raise ValidationError(f"findings: x_key {x_key!r}: expected one of {', '.join(SWEEP_NAMES)}")
     means = {p: _mean(merged[p]) for p in merged}
     return [
         *(adaptation_finding(e.name, _mean(e), means["AB→SK"], means["SK→SK"]) for e in (merged["AB+SK→SK"], *others)),
@@ -221,9 +240,17 @@ def findings(
         approach_finding(
             sweep_means(sweep, x_key, "SK→SK"),
             sweep_means(sweep, x_key, "AB+SK→SK"),
-            "ratio" if x_key == "ratio_requested" else "cycles per speed",
+            SWEEP_NAMES[x_key],
         ),
     ]
+
+
+def approach_sweep(ratio_rows: Sequence[Mapping], cycle_rows: Sequence[Mapping]) -> tuple[Sequence[Mapping], str]:
+    """The sweep finding (d) is judged on, and its x key: the ratio sweep, unless it has fewer than two
+    points and the cycles-per-speed sweep has two or more."""
+    if len(sweep_points(ratio_rows, "ratio_requested")) < 2 <= len(sweep_points(cycle_rows, "cycles_per_speed")):
+        return cycle_rows, "cycles_per_speed"
+    return ratio_rows, "ratio_requested"
 
 
 def _mean(evaluation: Evaluation) -> float:
@@ -242,14 +269,14 @@ def write_results(
     merged = merge(folds)
     others = [concatenate([points.of(p, ratio, s).evaluation for p in people], pairing(s)) for s in strategies[1:]]
     write_report([*(merged[p] for p in PAIRINGS), *others], out, title="hipkin personalisation study (simulated)")
-    sweeps = []
+    sweeps, swept = [], {}
     for title, amounts, x_key, x_name, stem, x_label, scale in (
         ("Ratio sweep", ratios, "ratio_requested", "ratio", "ratio_sweep", "SK-to-AB ratio of labelled samples (%)",
          100.0),
         ("Cycles-per-speed sweep", cycles, "cycles_per_speed", "cycles per speed", "cycles_sweep",
          "labelled cycles per speed", 1.0),
     ):  # fmt: skip
-        rows = points.sweep(amounts, x_key)
+        rows = swept[x_key] = points.sweep(sorted(amounts, key=amount_value), x_key)  # smallest first
         if rows:
             write_csv(rows, out / f"{stem}.csv")
             plot_sweep(rows, x_key, x_label, out / f"{stem}.png", scale=scale)
@@ -261,7 +288,7 @@ def write_results(
         ("SK model (trained from scratch)", [f.seconds["train SK"] for f in folds], [f.sk_epochs for f in folds]),
         *([("AB model (per fold)", setup["ab_seconds"], setup["ab_epochs"])] if setup["ab_seconds"] else []),
     ]  # fmt: skip
-    ratio_rows = points.sweep(ratios, "ratio_requested")
+    judged, x_key = approach_sweep(swept["ratio_requested"], swept["cycles_per_speed"])
     return [
         (out / "summary.md").read_text(),
         *setup_lines(setup, people, folds, strategies),
@@ -277,10 +304,10 @@ def write_results(
         "",
         "## The paper's findings",
         "",
-        f"Judged on the main comparison (ratio {ratio:g}) and the ratio sweep; each line gives the numbers it "
-        "rests on.",
+        f"Judged on the main comparison (ratio {ratio:g}) and the {SWEEP_NAMES[x_key]} sweep; each line gives the "
+        "numbers it rests on.",
         "",
-        *(f.line() for f in findings(merged, ratio_rows, others=others)),
+        *(f.line() for f in findings(merged, judged, x_key, others=others)),
     ]
 
 
