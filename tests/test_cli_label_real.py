@@ -24,7 +24,8 @@ the near one. The hidden-leg fill removes most false stance peaks (the right kne
   scored 0.4–0.56 there), 26.9 at 4.03 s (the rest of a false stance peak), and the far knee's swing
   peaks 43.2, 39.4, 40.7 deg — 8–10 deg below the near leg's swing, under the fill's 12 deg "confused"
   gate (chosen on the simulator so that exact keypoints are left alone), so they are kept (the first,
-  at 1.77 s, is filled: 40.9 → 49.8 deg);
+  at 1.77 s, is filled: 40.9 → 46.3 deg, gain 0.78 from the knees' courses after the stance
+  bridging; 49.8 deg when it came from the courses before it);
 * left peaks at phases 0.65 0.65 0.62 0.77 0.54 0.96 0.38 0 of a 0.87 s period: the false stance peak
   at 5.27 s (43.8 deg; the model's confusion starts before the window around the thighs' crossing at
   5.42 s), the emerging walker at 1.47 s, and both knees peaking in the last frame (6.53 s) as the
@@ -119,7 +120,7 @@ def test_the_default_chain_runs_offline_and_writes_every_output(labelled):
 
 @pytest.mark.xfail(
     strict=True,
-    reason=f"knee peaks 26.9–67.2 deg (emerging walker 36.9, far-knee swing peaks 39.4–49.8), {MEASURED}",
+    reason=f"knee peaks 26.9–67.2 deg (emerging walker 36.9, far-knee swing peaks 39.4–46.3), {MEASURED}",
 )
 def test_knee_peaks_are_40_to_75_degrees_per_stride(labelled):
     _, rows = labelled
