@@ -837,6 +837,11 @@ class Adapter(Stage):
     def adapt(self, base: Estimator, sessions: Sequence[Session]) -> Estimator:
         """Return a new estimator; ``base`` must not change."""
 
+    def check_base(self, base: Estimator) -> None:
+        """Raise :class:`~hipkin_core.errors.ValidationError` (naming the model and what is expected) when
+        :meth:`adapt` cannot adapt ``base``, so that callers refuse a base before any other work. Default:
+        accept any estimator."""
+
     def example_base(self) -> Estimator:
         """A small fitted estimator this adapter accepts, for the contract kit (override it)."""
         raise NotImplementedError(

@@ -96,7 +96,7 @@ def check_strategies(strategies: tuple[str, ...] | None, adapter_params: dict) -
 
 def load_base(base: str | Estimator, registry: Registry, *, seed: int, adapter: Adapter) -> Estimator | None:
     """``None`` for ``loso``; else the model ``base`` names (a file or packaged name, or an estimator
-    given as is), refused unless ``adapter`` can adapt it (its ``check_base``, when it has one) and it
+    given as is), refused unless ``adapter`` can adapt it (its ``check_base``) and it
     reads and labels the simulated sessions."""
     if isinstance(base, str) and base == LOSO:
         return None
@@ -109,12 +109,10 @@ def load_base(base: str | Estimator, registry: Registry, *, seed: int, adapter: 
             f"--base {name}: an inference-only model (e.g. an ONNX export) cannot be adapted; give the trainable "
             "model file (e.g. the .pt it was exported from)"
         )
-    check_adaptable = getattr(adapter, "check_base", None)  # not part of the Adapter contract (yet)
-    if check_adaptable is not None:
-        try:
-            check_adaptable(model)
-        except ValidationError as exc:
-            raise ValidationError(f"--base {name}: {exc}") from None
+    try:
+        adapter.check_base(model)
+    except ValidationError as exc:
+        raise ValidationError(f"--base {name}: {exc}") from None
     from hipkin_plugins.experiments.personalisation import simulated_walk
 
     probe = simulated_walk(registry, subject=1, gait="AB", protocol=PROBE_PROTOCOL, seed=seed, repeat=0).session
