@@ -149,8 +149,10 @@ class FilledSpan:
 
 @dataclass(frozen=True)
 class FarLegReport:
-    """What :func:`fill_hidden_leg` did: the parameters, the far side, the stride, the crossings, the
-    filled spans, and the reason where it changed nothing."""
+    """What :func:`fill_hidden_leg` did: the parameters, the far side of the crossings (``"left"``,
+    ``"right"``, ``"mixed"`` where they differ, e.g. a there-and-back walk; None where none is known),
+    the stride, the crossings, the filled spans, and each window left alone or whole run skipped, with
+    the reason."""
 
     params: dict[str, Any]
     far_side: str | None = None
