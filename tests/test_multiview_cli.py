@@ -82,6 +82,7 @@ def test_two_videos_and_a_calibration_file_give_triangulated_labels(tmp_path, ca
     code, text = run([*videos, *toys, "--out", out, "--filter", "none"], capsys)
     assert code == 0, text
     assert "mv-frame → iou → mv-lookup → triangulation → sagittal" in text
+    assert "not run on several views: far_leg (the hidden-leg fill is for one side view)" in text
     assert sorted(p.name for p in out.iterdir()) == ["angles.png", "labels.csv", "labels.mot", "provenance.json"]
     with open(out / "labels.csv", newline="") as handle:
         rows = list(csv.reader(handle))
