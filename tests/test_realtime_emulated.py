@@ -43,7 +43,9 @@ def test_a_disconnected_sensor_is_marked_counted_and_never_fed_as_nan(emulated_s
     summary = loop.run()
     assert summary.rows >= 90 and summary.stop_reason == "duration"
 
-    session = read_session(log.stem)
+    # On a loaded machine the loop can run over and skip periods (counted in stats.skipped); more than
+    # max_hold of them in a row are a gap the log shows as such, so gaps are allowed only when counted.
+    session = read_session(log.stem, allow_gaps=summary.stats.skipped > 0)
     valid = np.asarray(session.annotations["valid"])
     invalid = np.asarray(session.annotations["invalid"])
     assert 20 <= (~valid).sum() <= 40  # the 0.6 s window (30 samples) give or take the read timing
