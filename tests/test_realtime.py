@@ -346,7 +346,8 @@ def test_a_failing_log_stops_the_run_with_its_error(tmp_path):
     )
     with pytest.raises(HipkinError, match="No space left"):
         loop.run()
-    session = read_session(log.stem)  # the log was still closed properly
+    # A loaded machine can make the real-time loop skip periods: gaps in the log, allowed only when counted.
+    session = read_session(log.stem, allow_gaps=loop.stats.skipped > 0)  # the log was still closed properly
     assert 3 <= len(session.imu) < 50
 
 
@@ -369,7 +370,8 @@ def test_signals_stop_the_loop_gracefully(tmp_path, signum, reason, code):
     assert signal.getsignal(signum) is before  # the previous handler is back
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        session = read_session(log.stem)  # complete: sidecar closed with row count and sha256
+        # complete: sidecar closed with row count and sha256; gaps only where the loop counted skipped periods
+        session = read_session(log.stem, allow_gaps=summary.stats.skipped > 0)
     assert len(session.imu) == summary.rows and 5 <= summary.rows <= 40
 
 
