@@ -253,19 +253,37 @@ def _split(content: Any, where: str) -> tuple[str, dict[str, Any], tuple[str, ..
     )
 
 
+def settle_causal(given: bool | None, declared: bool | None, declared_by: str) -> bool:
+    """Whether the model is causal: what ``declared_by`` (a file's metadata, a catalogue entry) says, or
+    ``given`` where nothing is declared (default False). A ``given`` value that contradicts the declared one
+    is refused: the residual alignment and the padding must be the ones the model was trained with."""
+    if given is not None and not isinstance(given, bool):
+        raise ValidationError(f"causal: expected True, False or None, found {given!r}")
+    if declared is None:
+        return bool(given)
+    if given is not None and given != declared:
+        raise ValidationError(
+            f"causal: {declared_by} says causal={declared}, found causal={given} (given); a model runs only as it "
+            f"was trained: pass causal={declared} or leave it out"
+        )
+    return declared
+
+
 def read_checkpoint(
     path: str | Path, *, joints_in: int = 17, causal: bool | None = None, dropout: float = 0.25
 ) -> LifterCheckpoint:
     """Load a VideoPose3D pose model from ``path`` (either layout), safely: ``torch.load(weights_only=True)``
-    allowing only the numpy ``RandomState`` of the official files. ``causal`` (not visible in the weights)
-    defaults to what the file's own metadata says, else False."""
+    allowing only the numpy ``RandomState`` of the official files. ``causal`` (not visible in the weights):
+    what the file's own metadata (``hipkin.architecture.causal``) says — a contradicting ``causal`` is
+    refused — else as given, else False."""
     path = Path(path)
     where = str(path)
     content = safe_torch_load(path, allow=weights_module.VIDEOPOSE3D_ALLOWED_GLOBALS)
     layout, state, skipped, epoch, hipkin = _split(content, where)
     state = _tensors(state, where)
     architecture = hipkin.get("architecture") if isinstance(hipkin.get("architecture"), Mapping) else {}
-    is_causal = bool(architecture.get("causal", False)) if causal is None else causal
+    declared = architecture.get("causal")
+    is_causal = settle_causal(causal, None if declared is None else bool(declared), f"{where}'s hipkin.architecture")
     config = infer_config(state, where, joints_in=joints_in, dropout=dropout, causal=is_causal)
     return LifterCheckpoint(path, layout, state, config, skipped, epoch, hipkin)
 
@@ -327,5 +345,6 @@ __all__ = [
     "read_checkpoint",
     "save_mmpose",
     "save_official",
+    "settle_causal",
     "to_mmpose_state",
 ]

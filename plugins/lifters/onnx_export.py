@@ -79,17 +79,23 @@ def export_lifter_onnx(
     overwrite: bool = False,
 ) -> Path:
     """Export a checkpoint (as ``videopose3d`` resolves ``weights``: None = the default) to ONNX, verify it
-    against torch and return the ``.onnx`` path. A verified export of the same checkpoint already at the
+    against torch and return the ``.onnx`` path. ``causal`` as :class:`.videopose3d.VideoPose3D` takes it
+    (a file that declares its causality needs none); the sidecar records the architecture with it, and the
+    ONNX stage pads by that. A verified export of the same checkpoint and architecture already at the
     target is returned as it is unless ``overwrite``. Default target: :func:`.onnx_format.default_export_path`."""
     lifter = VideoPose3D(weights=weights, input_layout=input_layout, causal=causal)
     source = lifter.checkpoint.path
     digest = sha256_file(source)
-    target = Path(out_path).expanduser().resolve() if out_path is not None else default_export_path(source, digest)
-    if not overwrite and is_current(target, digest):
+    config = lifter.checkpoint.config
+    target = (
+        Path(out_path).expanduser().resolve()
+        if out_path is not None
+        else default_export_path(source, digest, causal=config.causal)
+    )
+    if not overwrite and is_current(target, digest, config.model_dump(mode="json")):
         return target
     target.parent.mkdir(parents=True, exist_ok=True)
     model = lifter.network.cpu().float().eval()
-    config = lifter.checkpoint.config
     example = torch.zeros(1, config.receptive_field + 8, config.joints_in, config.features_in)
     handle, temp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=target.parent)
     os.close(handle)

@@ -18,6 +18,7 @@ from typing import Any
 
 from hipkin_core.errors import ValidationError
 from hipkin_core.weights import sha256_file, weights_dir
+from hipkin_plugins.lifters.architecture import TemporalConfig
 
 FORMAT = "hipkin-videopose3d-onnx"
 FORMAT_VERSION = 1
@@ -32,16 +33,18 @@ def sidecar(onnx_path: Path) -> Path:
     return onnx_path.with_name(onnx_path.name + ".json")
 
 
-def default_export_path(source: Path, digest: str) -> Path:
+def default_export_path(source: Path, digest: str, *, causal: bool = False) -> Path:
     """Where the export of checkpoint ``source`` is cached: beside it when that folder is writable and
-    not part of an installed package (or this plugin's shipped ``data/``), else in the weights cache."""
+    not part of an installed package (or this plugin's shipped ``data/``), else in the weights cache. A
+    causal export (of a file that does not declare its causality) gets its own name."""
     shipped = Path(__file__).resolve().parent
     inside_package = shipped in source.resolve().parents or any(
         part in ("site-packages", "dist-packages") for part in source.parts
     )
+    kind = "-causal" if causal else ""
     if os.access(source.parent, os.W_OK) and not inside_package:
-        return source.with_name(f"{source.stem}.hipkin.onnx")
-    return weights_dir() / "onnx" / f"{source.stem}-{digest[:12]}.hipkin.onnx"
+        return source.with_name(f"{source.stem}{kind}.hipkin.onnx")
+    return weights_dir() / "onnx" / f"{source.stem}-{digest[:12]}{kind}.hipkin.onnx"
 
 
 def write_json_atomically(path: Path, record: dict[str, Any]) -> None:
@@ -91,17 +94,35 @@ def read_export(onnx_path: Path, owner: str) -> dict[str, Any]:
             f"{owner}: {onnx_path} was not verified against torch (max |diff| {found} m, tolerance {TOLERANCE_M} m); "
             "re-export it"
         )
+    _check_geometry(onnx_path, record, owner)
     return record
 
 
-def is_current(onnx_path: Path, source_digest: str) -> bool:
-    """Whether a verified export of the checkpoint with ``source_digest`` is already at ``onnx_path``."""
+def _check_geometry(onnx_path: Path, record: dict[str, Any], owner: str) -> None:
+    """The receptive field and padding the runtime uses must be the recorded architecture's (causal or not)."""
+    try:
+        config = TemporalConfig(**record["architecture"])
+    except (KeyError, TypeError, ValueError) as error:
+        raise ValidationError(f"{owner}: {sidecar(onnx_path)}: no valid architecture ({error}); re-export it") from None
+    expected = {"receptive_field": config.receptive_field, "padding": list(config.padding)}
+    found = {"receptive_field": record.get("receptive_field"), "padding": record.get("padding")}
+    if found != expected:
+        raise ValidationError(
+            f"{owner}: {sidecar(onnx_path)} records {found} but its architecture ({config.describe()}) needs "
+            f"{expected}; re-export it"
+        )
+
+
+def is_current(onnx_path: Path, source_digest: str, architecture: dict[str, Any]) -> bool:
+    """Whether a verified export of the checkpoint with ``source_digest``, as ``architecture`` (a
+    :class:`TemporalConfig` dump: causal or not), is already at ``onnx_path``."""
     record = read_record(onnx_path)
     return (
         onnx_path.is_file()
         and record is not None
         and record.get("source_sha256") == source_digest
         and record.get("format_version") == FORMAT_VERSION
+        and record.get("architecture") == architecture
         and isinstance(record.get("verification"), dict)
         and record["verification"].get("passed") is True
     )

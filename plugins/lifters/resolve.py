@@ -62,6 +62,13 @@ def declared_input_layout(spec: str | Path | Weights) -> str | None:
     return str(layout) if layout else None
 
 
+def declared_causal(spec: str | Path | Weights) -> bool | None:
+    """Whether the catalogue says a checkpoint is causal, or None for an uncatalogued file."""
+    entry = catalogue_entry(spec)
+    causal: Any = entry.metadata.get("causal") if entry is not None else None
+    return None if causal is None else bool(causal)
+
+
 def weights_label(spec: str | Path | Weights) -> str | Path:
     """What a stage records as its ``weights`` parameter: a catalogue name, or the path given."""
     if isinstance(spec, Weights):
@@ -74,6 +81,7 @@ def weights_label(spec: str | Path | Weights) -> str | Path:
 __all__ = [
     "DATA_DIR",
     "catalogue_entry",
+    "declared_causal",
     "declared_input_layout",
     "default_weights",
     "locate_weights",

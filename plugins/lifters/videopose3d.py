@@ -10,7 +10,10 @@ its name as ``weights``. The architecture is read from the state dict's shapes.
 (COCO-17 for the Detectron/COCO model and the simulated-data lifter, Human3.6M-ordered for the CPN and
 mmpose ones) and so do files this library writes; for any other file it must be given. ``flip``,
 ``missing``, ``chunk_frames``: see :mod:`.lifting`. ``causal``: whether the checkpoint was trained causal
-(``-causal`` upstream; it cannot be read from the weights).
+(``-causal`` upstream). It cannot be read from the weights' shapes, so it comes from what the file's
+metadata (files hipkin writes: ``hipkin.architecture.causal``) or the catalogue (the published files: all
+non-causal) declares; a ``causal`` that contradicts the declaration is refused with both named. Only for
+a file that declares nothing does ``causal`` decide (default False).
 """
 
 from __future__ import annotations
@@ -24,10 +27,10 @@ import torch
 from hipkin_core.errors import ValidationError
 from hipkin_core.layouts import KeypointLayout
 from hipkin_core.weights import Weights
-from hipkin_plugins.lifters.checkpoint import LifterCheckpoint, read_checkpoint
+from hipkin_plugins.lifters.checkpoint import LifterCheckpoint, read_checkpoint, settle_causal
 from hipkin_plugins.lifters.lifting import DEFAULT_CHUNK_FRAMES, MissingPolicy, TemporalLifter, declared_layout
 from hipkin_plugins.lifters.model import TemporalModel
-from hipkin_plugins.lifters.resolve import declared_input_layout, locate_weights
+from hipkin_plugins.lifters.resolve import declared_causal, declared_input_layout, locate_weights
 
 
 def load_lifter_checkpoint(
@@ -37,6 +40,9 @@ def load_lifter_checkpoint(
     path = locate_weights(weights)
     given = input_layout if input_layout is not None else declared_input_layout(weights)
     layout = declared_layout(given, owner) if given is not None else None
+    catalogued = declared_causal(weights)
+    if catalogued is not None:
+        causal = settle_causal(causal, catalogued, f"the catalogue entry of {path}")
     checkpoint = read_checkpoint(path, joints_in=layout.num_joints if layout else 17, causal=causal)
     if layout is None:
         stored = checkpoint.hipkin.get("input_layout")

@@ -8,6 +8,11 @@ or None for the default), exported once on first use â€” that step needs torch â
 (:func:`~hipkin_plugins.lifters.onnx_format.default_export_path`). Pre- and post-processing are the
 torch stage's (:mod:`.lifting`), so both give the same poses. ``threads``: onnxruntime intra-op threads
 (0 = its default).
+
+Causality: there is no ``causal`` parameter. The sidecar records the exported architecture, causal or
+not, and the stage pads as it says (:attr:`VideoPose3DOnnx.causal`). A checkpoint given here is exported
+as its file or the catalogue declares it (non-causal where nothing is declared); for a causal model whose
+file declares nothing, export it with ``export_lifter_onnx(path, causal=True)`` and pass the ``.onnx``.
 """
 
 from __future__ import annotations
@@ -59,6 +64,11 @@ class VideoPose3DOnnx(TemporalLifter):
         self._padding = (int(self.record["padding"][0]), int(self.record["padding"][1]))
         self._features_in = int(self.record["architecture"]["features_in"])
         self._session = self._open_session()
+
+    @property
+    def causal(self) -> bool:
+        """Whether the exported model is causal (from the sidecar's architecture): all padding goes before."""
+        return bool(self.record["architecture"].get("causal", False))
 
     def _onnx_file(self) -> Path:
         spec = self.weights
