@@ -290,7 +290,6 @@ def label_into(
         for warning in _unique(caught):
             console.print(f"[yellow]warning:[/] {escape(warning)}", highlight=False)
         _check_subject(labels, video)
-        _check_short(chain, labels, video)
         provenance = {
             **labels.provenance,
             "command": "hipkin label",
@@ -736,17 +735,6 @@ def _report_video(clip: Any) -> None:
         )
 
 
-def _check_short(chain: Any, labels: Any, video: Path) -> None:
-    entry = chain.stages.get("lifter")
-    describe = getattr(entry.stage, "describe", None) if entry is not None else None
-    field = describe().get("receptive_field") if callable(describe) else None
-    if isinstance(field, int) and len(labels.track) < field:
-        console.print(
-            f"[yellow]{video}: {len(labels.track)} frames, fewer than the lifter's receptive field ({field}); its "
-            "edge padding (first/last pose repeated) fills the rest, so 3D poses near the ends are less sure[/]"
-        )
-
-
 def _check_subject(labels: Any, video: Path) -> None:
     found = int(labels.track.found.sum())
     if found == 0:
@@ -755,13 +743,6 @@ def _check_subject(labels: Any, video: Path) -> None:
         raise HipkinError(
             f"{video}: the subject was found in {found} frames but no angle could be computed in any frame (the "
             "keypoints the angle extractor needs were missing or below its score threshold); no labels"
-        )
-    times = np.asarray(labels.track.times)
-    steps = np.diff(times)
-    if steps.size and np.median(steps) > 0 and (steps.max() - steps.min()) > 0.25 * np.median(steps):
-        console.print(
-            f"[yellow]{video}: variable frame rate (frame steps {steps.min() * 1000:.1f}–{steps.max() * 1000:.1f} ms);"
-            " the labels keep each frame's own time stamp[/]"
         )
 
 

@@ -17,6 +17,12 @@ keeps the model's labels); every exchange is in the provenance (``leg_identity``
 At each crossing of the legs the knee a single view cannot see is re-estimated from a gait prior
 where the model's angles show the confusion (:mod:`hipkin_core.far_leg`; ``far_leg``), reported in
 the provenance (``far_leg``) and warned.
+Frames where the tracker has no box for the subject get no 3D pose (NaN), whatever a temporal lifter
+filled in there from the neighbouring frames, so they get no angles, as in the 2D chain.
+Dropped frames and a variable frame rate do not stop the filter: it runs on the video's nominal uniform
+grid (a skipped whole frame is a gap, an uneven step interpolated) and its output is read back at each
+frame's own time stamp (:mod:`hipkin_core.frame_grid`), raised as a :class:`FrameTimingWarning` and
+recorded in the provenance (``frame_timing``); the labels keep one row per frame, on the video's clock.
 Every link is checked when the chain is built (kinds, layouts, the joints each stage needs, by name),
 so a chain that cannot work is refused before a frame is decoded. The video is read twice — once for
 detection and tracking, once for pose — so no more than one batch of frames is held in memory.
@@ -53,6 +59,7 @@ from hipkin_core.containers import (
 )
 from hipkin_core.errors import LayoutMismatchError, ValidationError
 from hipkin_core.far_leg import FarLegConfig, FarLegReport, fill_hidden_leg
+from hipkin_core.frame_grid import FrameTiming, filter_on_grid, frame_timing
 from hipkin_core.label_cache import LabelCache, digest
 from hipkin_core.label_confidence import near_side
 from hipkin_core.leg_identity import LegIdentityConfig, LegIdentityMethod, LegIdentityReport, correct_leg_identity
@@ -234,6 +241,15 @@ class LegSwapWarning(UserWarning):
 class HiddenLegWarning(LegSwapWarning):
     """The knee hidden at some crossings of the legs was re-estimated from a gait prior
     (:mod:`hipkin_core.far_leg`); a :class:`LegSwapWarning`, so filters on leg warnings still catch it."""
+
+
+class FrameTimingWarning(UserWarning):
+    """The video's frame steps are not uniform (dropped frames, a variable frame rate): the labels keep
+    each frame's own time stamp and the filter runs on the nominal grid (:mod:`hipkin_core.frame_grid`)."""
+
+
+class ShortVideoWarning(UserWarning):
+    """The video has fewer frames than the temporal lifter's receptive field: edge padding fills the rest."""
 
 
 class SubjectAmbiguityWarning(UserWarning):
@@ -626,9 +642,9 @@ class LabellingChain(PerViewChain):
         detections, track, keypoints2d, legs = self._view(video, report, cache)
         keypoints3d = None
         if "lifter" in self.stages:
-            keypoints3d = self._lift(keypoints2d)
+            keypoints3d = _subject_only(self._lift(video, keypoints2d), track)
         elif "pose3d" in self.stages:
-            keypoints3d = self._pose3d(video, track, keypoints2d)
+            keypoints3d = _subject_only(self._pose3d(video, track, keypoints2d), track)
         if keypoints3d is not None:
             report("3d", len(track), len(track))
         extractor = self.stages["angles"].stage
@@ -640,8 +656,11 @@ class LabellingChain(PerViewChain):
             unfiltered,
         )
         angles, far_leg = self._far_leg(video, unfiltered, keypoints2d, keypoints3d)
+        timing = frame_timing(angles.times, f"{video.source}: frame times")
+        if timing is not None and not timing.uniform:
+            warnings.warn(f"{video.source}: {timing.describe()}", FrameTimingWarning, stacklevel=2)
         if "filter" in self.stages:
-            angles = self.stages["filter"].stage.apply(angles)  # type: ignore[attr-defined]
+            angles = self._filter(video, angles, timing)
         _warn_tracking(video, track, stacklevel=3)
         record = view_record(video, track, legs, cache)
         provenance = {
@@ -652,6 +671,7 @@ class LabellingChain(PerViewChain):
             "stages": self.describe(),
             **record,  # leg identity, cache
             **({"far_leg": far_leg.record()} if far_leg is not None else {}),
+            **({"frame_timing": timing.record()} if timing is not None else {}),
         }
         return VideoLabels(
             angles, unfiltered, track, keypoints2d, keypoints3d, provenance, tuple(detections), legs, far_leg
@@ -676,10 +696,31 @@ class LabellingChain(PerViewChain):
             )
         return filled, report
 
-    def _lift(self, keypoints2d: Keypoints2D | None) -> Keypoints3D:
+    def _filter(self, video: Video, angles: JointAngles, timing: FrameTiming | None) -> JointAngles:
+        """The filter on the nominal frame grid (:mod:`hipkin_core.frame_grid`), read back at the frames'
+        times; a filter that still refuses the angles is named with the video."""
+        entry = self.stages["filter"]
+        try:
+            return filter_on_grid(entry.stage.apply, angles, timing)  # type: ignore[attr-defined]
+        except ValidationError as error:
+            raise ValidationError(
+                f"{video.source}: the filter {entry.name or type(entry.stage).__name__} refused the angles: {error}; "
+                "label without it (--filter none, or filter = false in a labelling config)"
+            ) from None
+
+    def _lift(self, video: Video, keypoints2d: Keypoints2D | None) -> Keypoints3D:
         entry = self.stages["lifter"]
         lifter: Lifter = entry.stage  # type: ignore[assignment]
         assert keypoints2d is not None  # guaranteed by _check
+        field = getattr(lifter, "receptive_field", None)  # temporal lifters (VideoPose3D, its ONNX export)
+        if isinstance(field, int) and not isinstance(field, bool) and len(keypoints2d) < field:
+            warnings.warn(
+                f"{video.source}: {len(keypoints2d)} frames, fewer than the lifter's receptive field ({field}); its "
+                "edge padding (the first/last 2D keypoints repeated) fills the rest, so 3D poses near the ends are "
+                "less sure",
+                ShortVideoWarning,
+                stacklevel=3,
+            )
         lifted = lifter.lift(to_layout(keypoints2d, lifter.input_layout))
         _expect(
             isinstance(lifted, Keypoints3D) and len(lifted) == len(keypoints2d),
@@ -701,6 +742,21 @@ class LabellingChain(PerViewChain):
             poses,
         )
         return poses
+
+
+def _subject_only(poses: Keypoints3D, track: BoxTrack) -> Keypoints3D:
+    """``poses`` with NaN (score 0) in the frames where the track has no box for the subject.
+
+    A temporal lifter fills such frames from their neighbours (VideoPose3D interpolates missing 2D
+    keypoints and holds them at the ends), which would give angles for frames where nobody was seen;
+    frames whose box was interpolated across a short gap keep their poses, as the 2D chain keeps them."""
+    absent = ~np.asarray(track.found, dtype=bool)
+    if not absent.any():
+        return poses
+    positions = np.array(poses.positions, dtype=float)
+    positions[absent] = np.nan
+    scores = None if poses.scores is None else np.where(absent[:, None], 0.0, poses.scores)
+    return poses.replace(positions=positions, scores=scores)
 
 
 def _warn_tracking(video: Video, track: BoxTrack, stacklevel: int) -> None:
@@ -785,9 +841,11 @@ __all__ = [
     "PerViewChain",
     "build_stages",
     "view_record",
+    "FrameTimingWarning",
     "IdentitySwitchWarning",
     "HiddenLegWarning",
     "LegSwapWarning",
+    "ShortVideoWarning",
     "SubjectAmbiguityWarning",
     "LabellingChain",
     "LabellingConfig",

@@ -279,12 +279,15 @@ def test_a_rotated_phone_video_and_a_variable_frame_rate_are_reported(tmp_path, 
     vfr = write_video(tmp_path / "vfr.mp4", frames)
     stamps = np.concatenate([np.arange(10) / 30.0, 10 / 30.0 + np.arange(10) / 15.0])
     set_frame_times(vfr, stamps)
-    code, text = run([vfr, "--out", tmp_path / "vfr", *TOYS, "--no-overlay"], capsys)
-    assert code == 1 and "this filter is defined for uniformly sampled data only" in text, text
-    code, text = run([vfr, "--out", tmp_path / "vfr", *TOYS, "--no-overlay", "--filter", "none"], capsys)
-    assert code == 0 and "variable frame rate (frame steps 33.3–66.7 ms)" in text, text
-    _, values, _ = read_csv(tmp_path / "vfr" / "labels.csv")
-    np.testing.assert_allclose(values[:, 0], stamps, atol=2e-3)
+    for extra in ([], ["--filter", "none"]):  # the filter runs on the nominal grid (the 15 fps half: gaps)
+        out = tmp_path / f"vfr{len(extra)}"
+        code, text = run([vfr, "--out", out, *TOYS, "--no-overlay", *extra], capsys)
+        assert code == 0 and "variable frame rate (frame steps 33.3–66.7 ms" in text, text
+        _, values, _ = read_csv(out / "labels.csv")
+        np.testing.assert_allclose(values[:, 0], stamps, atol=2e-3)  # the labels keep the frames' own times
+        provenance = json.loads((out / "provenance.json").read_text())
+        assert provenance["frame_timing"]["dropped_steps"] == 9, provenance["frame_timing"]
+        assert any(w.startswith("FrameTimingWarning:") for w in provenance["warnings"]), provenance["warnings"]
 
 
 @pytest.fixture(scope="module")
