@@ -9,20 +9,29 @@ STAMP := $(VENV)/.hipkin-installed
 CORE_VENV ?= .venv-core
 CORE_STAMP := $(CORE_VENV)/.hipkin-installed
 
-.PHONY: install demo test test-core test-blazepose clean
+.PHONY: install weights demo test test-core test-blazepose clean
 
 $(STAMP): pyproject.toml examples/hipkin-one-euro/pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[test,train,lint,vision,yolo-weights,cluster,c3d]' -e examples/hipkin-one-euro
+	$(PY) -m pip install --quiet -e '.[test,train,lint,vision,yolo-weights,cluster,c3d,blazepose]' -e examples/hipkin-one-euro
 	touch $(STAMP)
 
-install: $(STAMP)
+# BlazePose GHUM (the default chain's 2D model): its files come from the npm package that ships them,
+# verified against the catalogue's sha256 (a no-op once cached). Without npm the label chains fall back to
+# YOLO11n-pose and say so; the tests that need the files skip with that reason.
+weights: $(STAMP)
+	@for variant in lite full heavy; do \
+		$(VENV)/bin/hipkin models download blazepose-$$variant --from npm || \
+		echo "warning: blazepose-$$variant not fetched (needs npm); hipkin label falls back to yolo-pose"; \
+	done
 
-demo: $(STAMP)
+install: $(STAMP) weights
+
+demo: $(STAMP) weights
 	$(VENV)/bin/hipkin demo --out demo-output --force  # the Makefile's own folder: a rerun replaces it
 
-test: $(STAMP)
+test: $(STAMP) weights
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
 	$(PY) -m mypy

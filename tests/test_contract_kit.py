@@ -72,6 +72,13 @@ KIT_ELSEWHERE: dict[tuple[str, str], tuple[str, str]] = {
     ("pose2d", "vitpose-small-onnx"): ("test_vitpose_onnx.py", "an ONNX export of random weights, made once"),
     **{("pose2d", f"vitpose-{size}"): ("test_vitpose.py", _VITPOSE_SIZES) for size in ("base", "large", "huge")},
     **{("pose2d", f"vitpose-{s}-onnx"): ("test_vitpose_onnx.py", _VITPOSE_SIZES) for s in ("base", "large", "huge")},
+    **{
+        ("pose2d", f"blazepose-{variant}"): (
+            "test_blazepose_tflite.py",
+            "needs the model files from the npm package (one class: the kit runs on lite)",
+        )
+        for variant in ("lite", "full", "heavy")
+    },
     ("pose2d", "onnx-pose"): ("test_onnx_pose.py", "needs an ONNX model and its TOML: tiny models exported there"),
     ("sensor", "icm20948-emulated"): ("test_icm20948_emulator.py", "needs a suit file: the example suit there"),
     ("sensor", "icm20948"): ("test_icm20948_emulator.py", "real I2C hardware; its code is the emulated source's"),

@@ -305,6 +305,7 @@ def test_the_catalogues_are_registered_by_their_plugins():
     sizes = ("small", "base", "large", "huge")
     assert {by_plugin[f"vitpose-{s}-{kind}"] for s in sizes for kind in ("original", "mmpose")} == {"pose2d"}
     assert {by_plugin[n] for n in BUILT_IN if n.startswith("videopose3d")} == {"lifters"}
+    assert {by_plugin[f"blazepose-{v}"] for v in ("lite", "full", "heavy")} == {"pose2d"}
 
 
 @pytest.mark.parametrize("name", sorted(BUILT_IN))
@@ -312,7 +313,7 @@ def test_every_catalogue_entry_is_complete(name):
     weights = BUILT_IN[name]
     assert weights.licence and weights.layout and weights.used_by and weights.description
     assert weights.stage in {kind.value for kind in StageKind}
-    assert weights.urls or weights.package or weights.page, "no way to obtain the file"
+    assert weights.urls or weights.package or weights.page or weights.npm, "no way to obtain the file"
     assert all(u.startswith("https://") for u in weights.urls) and (
         not weights.page or weights.page.startswith("https")
     )

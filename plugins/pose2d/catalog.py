@@ -1,5 +1,5 @@
-"""The published ViTPose checkpoints (the weights registry's entries; YOLO11n-pose is in the detectors
-plugin, with the rest of the YOLO family).
+"""The published ViTPose checkpoints and the BlazePose GHUM models (:mod:`.blazepose_catalog`): the
+weights registry's entries (YOLO11n-pose is in the detectors plugin, with the rest of the YOLO family).
 
 - ViTPose S/B/L/H, COCO-17, 256x192, classic decoder, in both published layouts:
   ``vitpose-*-original`` are the ViTPose repository's own checkpoints (mmpose 0.x key names,
@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from hipkin_core.hookspecs import hookimpl
 from hipkin_core.weights import Weights
+from hipkin_plugins.pose2d.blazepose_catalog import CATALOGUE as BLAZEPOSE
 
 # size: (embed dim, depth, heads, ViTPose repo OneDrive link (classic decoder, COCO), mmpose 1.x file)
 _VITPOSE = {
@@ -130,6 +131,7 @@ _SIZES = ("small", "base", "large", "huge")
 CATALOGUE: tuple[Weights, ...] = (
     *(_vitpose_original(size) for size in _SIZES),
     *(_vitpose_mmpose(size) for size in _SIZES),
+    *BLAZEPOSE,
 )
 
 
