@@ -78,7 +78,8 @@ ONNX = export_lifter_onnx(OFFICIAL_COCO, WORK / "coco.onnx")
 
 
 def keypoints(layout=COCO17, length: int = 60, seed: int = 0, size=(1280, 720)) -> Keypoints2D:
-    kp, _ = kit_data.example_keypoints2d(layout, length=length)
+    """At Human3.6M's 50 fps, the rate the catalogue says the official files (named as here) were trained at."""
+    kp, _ = kit_data.example_keypoints2d(layout, length=length, fps=50.0)
     rng = np.random.default_rng(seed)
     values = kp.values.copy()
     values[..., :2] += rng.normal(0.0, 2.0, values[..., :2].shape)
@@ -102,6 +103,7 @@ def mirrored(kp: Keypoints2D) -> Keypoints2D:
         VideoPose3DOnnx(weights=ONNX),
     ]
 )
+@pytest.mark.filterwarnings("ignore::hipkin_plugins.lifters.lifting.FrameRateWarning")  # kit data: 30 fps
 def test_kit(plugin, check):
     check(plugin)
 

@@ -15,6 +15,10 @@ layout it was trained on, which a lifter must feed it (``input_layout`` in the m
   git revision in the JSON beside it); shipped inside this plugin (``data/``), so it works offline. It
   takes **COCO-17**.
 
+The two official files record ``trained_fps`` (Human3.6M's 50 Hz), so a lifter warns when fed another
+rate; mmpose's do not (its Human3.6M preprocessing's frame rate is not checked here), nor does an
+uncatalogued file unless hipkin wrote it.
+
 The official files pickle ``epoch``/``lr`` (and, from ``run.py``, a numpy ``random_state``) beside
 ``model_pos``: load them with ``safe_torch_load(path, allow=VIDEOPOSE3D_ALLOWED_GLOBALS)``.
 """
@@ -35,6 +39,11 @@ _ARCHITECTURE = {
     "output": "camera space, metres, root-relative (pelvis = 0)",
     "input_normalisation": "x / w * 2 - [1, h / w] (VideoPose3D normalize_screen_coordinates)",
 }
+#: Human3.6M's video is 50 Hz and upstream's run.py trains on every frame (--downsample 1).
+_H36M_RATE = {
+    "trained_fps": [50.0],
+    "trained_fps_source": "Human3.6M video, 50 Hz, every frame (run.py --downsample 1)",
+}
 _MMPOSE_LICENCE = "Apache-2.0 (mmpose); Human3.6M training data: non-commercial"
 
 VIDEOPOSE3D_DETECTRON_COCO = Weights(
@@ -53,6 +62,7 @@ VIDEOPOSE3D_DETECTRON_COCO = Weights(
     ),
     metadata={
         **_ARCHITECTURE,
+        **_H36M_RATE,
         "input_layout": "coco17",
         "input_features": 2,
         "state_dict_keys": "model_pos: expand_conv, expand_bn, layers_conv.N, layers_bn.N, shrink",
@@ -78,6 +88,7 @@ VIDEOPOSE3D_CPN = Weights(
     ),
     metadata={
         **_ARCHITECTURE,
+        **_H36M_RATE,
         "input_layout": "h36m17",
         "input_features": 2,
         "state_dict_keys": "model_pos: expand_conv, expand_bn, layers_conv.N, layers_bn.N, shrink",

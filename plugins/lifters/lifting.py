@@ -16,6 +16,10 @@
 6. returns ``h36m17`` poses, camera frame, metres, root-relative (the pelvis exactly 0: the network's
    own root output, ≈ 0 by training, is subtracted).
 
+A checkpoint that records the frame rates it was trained at (``trained_fps``: in the file hipkin wrote,
+or in the catalogue) warns (:class:`FrameRateWarning`) when the keypoints' rate — from their time
+stamps — lies more than 2 % outside that range.
+
 ``scores`` of the output say how much of each frame was seen: the mean input score over the input
 joints, counting filled-in joints as 0 — so frames that were missing altogether score 0. With
 ``missing="nan"`` those frames come back NaN instead of interpolated.
@@ -51,8 +55,37 @@ MISSING_POLICIES: tuple[str, ...] = ("interpolate", "nan")
 DEFAULT_CHUNK_FRAMES = 4096
 
 
+#: Relative slack around a checkpoint's trained frame rates (time stamps rounded to the millisecond).
+FPS_TOLERANCE = 0.02
+
+
 class LiftingWarning(UserWarning):
     """The lifter had to guess (a joint never seen in the whole sequence, or no keypoints at all)."""
+
+
+class FrameRateWarning(UserWarning):
+    """The keypoints' frame rate is outside the rates the checkpoint was trained at: a temporal model reads
+    motion per frame, so its poses may be less accurate."""
+
+
+def trained_rate_range(value: object, where: str) -> tuple[float, float] | None:
+    """(lowest, highest) of a recorded ``trained_fps`` list of rates in Hz; None when nothing is recorded."""
+    if value is None:
+        return None
+    try:
+        rates = [float(rate) for rate in value]  # type: ignore[attr-defined]
+    except (TypeError, ValueError):
+        rates = []
+    if not rates or not all(np.isfinite(rate) and rate > 0 for rate in rates):
+        raise ValidationError(f"{where}: trained_fps: expected a list of positive rates in Hz, found {value!r}")
+    return min(rates), max(rates)
+
+
+def sampled_rate(keypoints: Keypoints2D) -> float:
+    """The rate the frames were taken at: frames − 1 over the time they span (robust to time stamps rounded
+    to the millisecond), or the nominal ``fps`` for fewer than two frames."""
+    span = float(keypoints.times[-1] - keypoints.times[0]) if len(keypoints) > 1 else 0.0
+    return (len(keypoints) - 1) / span if span > 0 else float(keypoints.fps)
 
 
 def check_choice(owner: str, name: str, value: object, allowed: tuple[str, ...]) -> None:
@@ -79,6 +112,7 @@ class TemporalLifter(Lifter):
     _receptive_field: int
     _padding: tuple[int, int]
     _features_in: int
+    _trained_fps: tuple[float, float] | None = None
 
     def get_params(self) -> dict[str, Any]:
         """The constructor's parameters as given (the ``input_layout`` parameter is kept apart, as
@@ -122,6 +156,12 @@ class TemporalLifter(Lifter):
         """Frames of 2D keypoints each pose depends on."""
         return self._receptive_field
 
+    @property
+    def trained_fps(self) -> tuple[float, float] | None:
+        """The lowest and highest frame rate the checkpoint was trained at, where its file or the catalogue
+        records them (None: unknown, no check)."""
+        return self._trained_fps
+
     @abstractmethod
     def _network(self, batch: np.ndarray) -> np.ndarray:
         """(B, T, J_in, F) float32 normalised keypoints → (B, T − receptive_field + 1, 17, 3) metres."""
@@ -144,6 +184,7 @@ class TemporalLifter(Lifter):
         out_joints = self.output_layout.num_joints
         if frames == 0:
             return self._result(keypoints, np.zeros((0, out_joints, 3)), np.zeros((0, out_joints)))
+        self._warn_off_rate(keypoints, owner)
         filled, was_missing = fill_missing(keypoints.xy)
         seen_score = np.where(was_missing, 0.0, keypoints.scores)
         filled = self._stand_in_for_unseen(filled, layout, owner)
@@ -160,6 +201,22 @@ class TemporalLifter(Lifter):
         if self.missing == "nan":
             poses[was_missing.all(axis=1)] = np.nan
         return self._result(keypoints, poses, np.repeat(frame_score[:, None], out_joints, axis=1))
+
+    def _warn_off_rate(self, keypoints: Keypoints2D, owner: str) -> None:
+        if self._trained_fps is None:
+            return
+        low, high = self._trained_fps
+        rate = sampled_rate(keypoints)
+        if low * (1 - FPS_TOLERANCE) <= rate <= high * (1 + FPS_TOLERANCE):
+            return
+        trained = f"{low:g} fps" if low == high else f"{low:g}–{high:g} fps"
+        warnings.warn(
+            f"{owner}.lift: the keypoints are at {rate:.3g} fps (their time stamps; nominal {keypoints.fps:g} fps), "
+            f"outside the {trained} the checkpoint {self.weights} was trained at; it reads motion per frame, so "
+            "its poses may be less accurate (resample the keypoints to a trained rate)",
+            FrameRateWarning,
+            stacklevel=3,
+        )
 
     def _stand_in_for_unseen(self, filled: np.ndarray, layout: KeypointLayout, owner: str) -> np.ndarray | None:
         unseen = np.isnan(filled).any(axis=-1).all(axis=0)
@@ -219,10 +276,14 @@ def declared_layout(value: str | KeypointLayout, owner: str) -> KeypointLayout:
 
 __all__ = [
     "DEFAULT_CHUNK_FRAMES",
+    "FPS_TOLERANCE",
+    "FrameRateWarning",
     "LiftingWarning",
     "MISSING_POLICIES",
     "TemporalLifter",
     "check_choice",
     "check_positive_int",
     "declared_layout",
+    "sampled_rate",
+    "trained_rate_range",
 ]

@@ -137,6 +137,7 @@ def export_lifter_onnx(
         "architecture": config.model_dump(mode="json"),
         "receptive_field": config.receptive_field,
         "padding": list(config.padding),
+        "trained_fps": list(lifter.trained_fps) if lifter.trained_fps is not None else None,
         "verification": verification,
         "exported_by": {"hipkin": HIPKIN_VERSION, "torch": str(torch.__version__)},
     }

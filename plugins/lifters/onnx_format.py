@@ -2,10 +2,11 @@
 onnxruntime): where an export lives, its sidecar, and the check a runtime makes before trusting it.
 
 An export is ``<name>.onnx`` plus ``<name>.onnx.json``: the source checkpoint's sha256, the ONNX file's
-sha256, the input layout, the architecture, and the comparison with torch made when it was written
-(``verification``: max |ONNX − torch| in metres over random sequences of several lengths, the tolerance,
-``passed``). :func:`read_export` refuses an export whose file changed since, or whose verification
-failed or is missing.
+sha256, the input layout, the architecture (causal or not: the runtime pads by it), the frame rates the
+checkpoint was trained at (``trained_fps``, or null), and the comparison with torch made when it was
+written (``verification``: max |ONNX − torch| in metres over random sequences of several lengths, the
+tolerance, ``passed``). :func:`read_export` refuses an export whose file changed since, whose
+verification failed or is missing, or whose recorded padding is not its architecture's.
 """
 
 from __future__ import annotations
@@ -123,6 +124,7 @@ def is_current(onnx_path: Path, source_digest: str, architecture: dict[str, Any]
         and record.get("source_sha256") == source_digest
         and record.get("format_version") == FORMAT_VERSION
         and record.get("architecture") == architecture
+        and "trained_fps" in record  # exports written before the sidecar carried it are refreshed
         and isinstance(record.get("verification"), dict)
         and record["verification"].get("passed") is True
     )

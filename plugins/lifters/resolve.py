@@ -69,6 +69,12 @@ def declared_causal(spec: str | Path | Weights) -> bool | None:
     return None if causal is None else bool(causal)
 
 
+def declared_trained_fps(spec: str | Path | Weights) -> Any:
+    """The frame rates the catalogue says a checkpoint was trained at, or None."""
+    entry = catalogue_entry(spec)
+    return entry.metadata.get("trained_fps") if entry is not None else None
+
+
 def weights_label(spec: str | Path | Weights) -> str | Path:
     """What a stage records as its ``weights`` parameter: a catalogue name, or the path given."""
     if isinstance(spec, Weights):
@@ -83,6 +89,7 @@ __all__ = [
     "catalogue_entry",
     "declared_causal",
     "declared_input_layout",
+    "declared_trained_fps",
     "default_weights",
     "locate_weights",
     "weights_label",

@@ -13,7 +13,9 @@ mmpose ones) and so do files this library writes; for any other file it must be 
 (``-causal`` upstream). It cannot be read from the weights' shapes, so it comes from what the file's
 metadata (files hipkin writes: ``hipkin.architecture.causal``) or the catalogue (the published files: all
 non-causal) declares; a ``causal`` that contradicts the declaration is refused with both named. Only for
-a file that declares nothing does ``causal`` decide (default False).
+a file that declares nothing does ``causal`` decide (default False). ``trained_fps`` (the file's
+record, else the catalogue's) is the frame-rate range it was trained at: lifting keypoints at another
+rate warns (:class:`~.lifting.FrameRateWarning`).
 """
 
 from __future__ import annotations
@@ -28,9 +30,20 @@ from hipkin_core.errors import ValidationError
 from hipkin_core.layouts import KeypointLayout
 from hipkin_core.weights import Weights
 from hipkin_plugins.lifters.checkpoint import LifterCheckpoint, read_checkpoint, settle_causal
-from hipkin_plugins.lifters.lifting import DEFAULT_CHUNK_FRAMES, MissingPolicy, TemporalLifter, declared_layout
+from hipkin_plugins.lifters.lifting import (
+    DEFAULT_CHUNK_FRAMES,
+    MissingPolicy,
+    TemporalLifter,
+    declared_layout,
+    trained_rate_range,
+)
 from hipkin_plugins.lifters.model import TemporalModel
-from hipkin_plugins.lifters.resolve import declared_causal, declared_input_layout, locate_weights
+from hipkin_plugins.lifters.resolve import (
+    declared_causal,
+    declared_input_layout,
+    declared_trained_fps,
+    locate_weights,
+)
 
 
 def load_lifter_checkpoint(
@@ -85,6 +98,10 @@ class VideoPose3D(TemporalLifter):
         self._receptive_field = checkpoint.config.receptive_field
         self._padding = checkpoint.config.padding
         self._features_in = checkpoint.config.features_in
+        recorded = checkpoint.hipkin.get("trained_fps")
+        self._trained_fps = trained_rate_range(
+            recorded if recorded is not None else declared_trained_fps(self.weights), str(checkpoint.path)
+        )
         try:
             self._torch_device = torch.device(device)
         except RuntimeError as error:
@@ -104,6 +121,7 @@ class VideoPose3D(TemporalLifter):
             "input_layout": self._input_layout.name,
             "architecture": self.checkpoint.config.model_dump(mode="json"),
             "receptive_field": self._receptive_field,
+            "trained_fps": list(self._trained_fps) if self._trained_fps is not None else None,
             "skipped": list(self.checkpoint.skipped),
             "hipkin": self.checkpoint.hipkin,
         }

@@ -13,6 +13,8 @@ Causality: there is no ``causal`` parameter. The sidecar records the exported ar
 not, and the stage pads as it says (:attr:`VideoPose3DOnnx.causal`). A checkpoint given here is exported
 as its file or the catalogue declares it (non-causal where nothing is declared); for a causal model whose
 file declares nothing, export it with ``export_lifter_onnx(path, causal=True)`` and pass the ``.onnx``.
+The sidecar also carries the checkpoint's ``trained_fps``, so this stage warns about an untrained frame
+rate as ``videopose3d`` does.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from hipkin_plugins.lifters.lifting import (
     TemporalLifter,
     check_positive_int,
     declared_layout,
+    trained_rate_range,
 )
 from hipkin_plugins.lifters.onnx_format import INPUT_NAME, OUTPUT_NAME, read_export
 
@@ -63,6 +66,7 @@ class VideoPose3DOnnx(TemporalLifter):
         self._receptive_field = int(self.record["receptive_field"])
         self._padding = (int(self.record["padding"][0]), int(self.record["padding"][1]))
         self._features_in = int(self.record["architecture"]["features_in"])
+        self._trained_fps = trained_rate_range(self.record.get("trained_fps"), str(self.onnx_file))
         self._session = self._open_session()
 
     @property
