@@ -19,6 +19,7 @@ it when started again with the same video, stages and ``--out``. See docs/label.
 from __future__ import annotations
 
 import csv
+import difflib
 import json
 import math
 import os
@@ -89,6 +90,13 @@ PRESETS = {"default": DEFAULT_PRESET, "paper": PAPER_PRESET}
 #: With --allow-random-weights, what runs in place of weights that are absent (by the weights option
 #: of the stage): ViTPose has a random mode; YOLO and VideoPose3D do not, so the offline weights run.
 _STAND_INS = {"detector": "yolo11n-pose", "pose2d": "random", "lifter": "videopose3d-sim"}
+#: Weights that run, but whose labels of real video are not to be trusted: a run on them in place of the
+#: weights asked for (a stand-in, or a stage's own fallback when its default is absent) is marked
+#: meaningless, with this reason (docs/label.md).
+WEAK_WEIGHTS = {
+    "videopose3d-sim": "the lifter trained on simulated walkers only; it flattens real knees (knee peaks of "
+    "3–16 deg on the sample clip, not walking-like)",
+}
 
 
 VideoArg = Annotated[
@@ -212,6 +220,7 @@ def label(
         chosen = build_config(preset, config, named, set_ or [], leg_identity=leg_identity, far_leg=far_leg)
         if stride < 1:
             raise ValidationError(f"--stride: expected an integer >= 1, found {stride}")
+        check_time_flags(start, stop)
         options = {"stride": stride, "start_s": start, "stop_s": stop, "overlay": overlay, "cache": cache}
         _label_many(video, out, chosen, None if config else preset, config, options, allow_random_weights, force,
                     executor, address)  # fmt: skip
@@ -224,12 +233,16 @@ def label(
     chosen = build_config(preset, config, named, set_ or [], leg_identity=leg_identity, far_leg=far_leg)
     if stride < 1:
         raise ValidationError(f"--stride: expected an integer >= 1, found {stride}")
+    check_time_flags(start, stop)
     clip = VideoFile(video, stride=stride, start_s=start, stop_s=stop)
+    _check_start(clip, video)
+    if imu is not None and imu_session is not None and offset is not None:
+        _check_imu_overlap(clip, imu_session, imu, offset)
     with warnings.catch_warnings(record=True) as building:
         warnings.simplefilter("always")
         chain, notes = build_chain(chosen, allow_random_weights=allow_random_weights)
     notes["messages"] += [f"warning: {text}" for text in _unique(building)]
-    console.print(f"chain: {chain!r}; leg identity: {chain.leg_identity.method}", highlight=False)
+    console.print(f"chain: {chain_line(chain)}; leg identity: {chain.leg_identity.method}", highlight=False)
     _report_video(clip)
     for note in notes["messages"]:
         console.print(f"[yellow]{escape(note)}[/]", highlight=False)
@@ -252,7 +265,10 @@ def label(
     fps = len(labels.track) / seconds if seconds > 0 else math.inf
     console.print(f"labelled {len(labels.track)} frames in {seconds:.1f} s ({fps:.1f} frames/s); wrote {out}")
     if notes["meaningless"]:
-        console.print("[bold yellow]these labels are meaningless (random weights); see provenance.json[/]")
+        console.print(
+            "[bold yellow]these labels are meaningless (random or stand-in weights; see provenance.json "
+            "meaningless_because)[/]"
+        )
 
 
 def label_into(
@@ -348,7 +364,7 @@ def _label_many(
     with warnings.catch_warnings(record=True) as building:
         warnings.simplefilter("always")
         chain, notes = build_chain(chosen, allow_random_weights=allow_random_weights)
-    console.print(f"chain: {chain!r}; leg identity: {chain.leg_identity.method}", highlight=False)
+    console.print(f"chain: {chain_line(chain)}; leg identity: {chain.leg_identity.method}", highlight=False)
     for note in notes["messages"] + [f"warning: {text}" for text in _unique(building)]:
         console.print(f"[yellow]{escape(note)}[/]", highlight=False)
     resources = resources_of(*(entry.stage for entry in chain.stages.values()))
@@ -450,8 +466,12 @@ def build_config(
 ) -> LabellingConfig:
     """The chain's config: a preset or a TOML file, then stage names, ``--set`` parameters,
     ``--leg-identity`` and ``--far-leg``."""
+    origins: dict[tuple[str, str], str] = {}  # (role, parameter) → where the user gave it
     if config is not None:
         base = LabellingConfig.from_toml(config).model_dump()
+        for role in ROLES:
+            given = (base.get(role) or {}).get("params", {})
+            origins.update({(role, key): f"{config} [{role}].params" for key in given})
     elif preset in PRESETS:
         base = LabellingConfig.model_validate(PRESETS[preset]).model_dump()
     else:
@@ -459,6 +479,7 @@ def build_config(
     for role, name in named.items():
         if name is None:
             continue
+        origins = {where: origin for where, origin in origins.items() if where[0] != role}
         if name.lower() == "none":
             if role not in OPTIONAL_ROLES:
                 raise ValidationError(f"--{role} none: a chain needs a {role} stage")
@@ -470,6 +491,8 @@ def build_config(
         if base.get(role) is None:
             raise ValidationError(f"--set {item}: the chain has no {role} stage")
         base[role] = {**base[role], "params": {**base[role]["params"], key: value}}
+        origins[(role, key)] = f"--set {item}"
+    _check_param_names(base, origins)
     if base.get("filter") is None:
         base["filter"] = False
     if leg_identity is not None:
@@ -484,6 +507,39 @@ def build_config(
         return LabellingConfig.model_validate(base)
     except PydanticValidationError as error:
         raise ValidationError(pydantic_message("the labelling chain", error)) from None
+
+
+def _check_param_names(base: dict[str, Any], origins: dict[tuple[str, str], str]) -> None:
+    """Each parameter the user gave (a config file's ``[role].params``, ``--set``) is one its stage takes,
+    or an error naming where it was given, what the stage takes and the closest name."""
+    from hipkin_core.errors import PluginLoadError
+    from hipkin_core.plugins import get_registry
+
+    registry = get_registry()
+    for (role, key), origin in origins.items():
+        choice = base.get(role)
+        if not choice:
+            continue
+        spec = _spec(registry, StageKind(role), role, choice["name"])
+        try:
+            taken = _accepted_params(spec.load_factory())
+        except PluginLoadError:
+            continue  # reported, with what to install, when the chain is built
+        if taken is not None and key not in taken:
+            raise ValidationError(_unknown_param(origin, role, choice["name"], key, taken))
+
+
+def _accepted_params(factory: Any) -> tuple[str, ...] | None:
+    """The keywords a stage's factory takes (:meth:`~hipkin_core.stages.Stage.accepted_params`); None if unknown."""
+    names = getattr(factory, "accepted_params", None) or getattr(factory, "param_names", None)
+    return tuple(names()) if callable(names) else None
+
+
+def _unknown_param(origin: str, role: str, name: str, key: str, taken: tuple[str, ...]) -> str:
+    close = difflib.get_close_matches(key, taken, n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    takes = f"it takes {', '.join(taken)}" if taken else "it takes no parameters"
+    return f"{origin}: the {role} {name!r} takes no parameter {key!r}{hint}; {takes}"
 
 
 def _parse_set(item: str) -> tuple[str, str, Any]:
@@ -528,6 +584,11 @@ def build_stage_entries(
         try:
             stage = spec.create(**choice.params)
         except TypeError as error:  # a parameter the stage does not take
+            taken = _accepted_params(spec.load_factory())
+            unknown = sorted(set(choice.params) - set(taken)) if taken is not None else []
+            if taken is not None and unknown:
+                origin = f"--{role} {choice.name}"
+                raise ValidationError(_unknown_param(origin, role, choice.name, unknown[0], taken)) from None
             raise ValidationError(f"--{role} {choice.name} (parameters {choice.params}): {error}") from None
         except MissingWeightsError as error:
             stand_in = _STAND_INS.get(role)
@@ -540,6 +601,11 @@ def build_stage_entries(
             notes["messages"].append(f"{role} {choice.name}: {wanted} absent; ran with {stand_in} weights instead")
             if stand_in == "random":
                 notes["meaningless"].append(f"{role} {choice.name} ran with random weights, not {wanted}")
+            elif stand_in in WEAK_WEIGHTS:
+                reason = WEAK_WEIGHTS[stand_in]
+                notes["meaningless"].append(f"{role} {choice.name} ran with {stand_in}, not {wanted}: {reason}")
+        else:
+            _note_weak_default(role, choice, stage, notes)
         stages[role] = ChainStage(role, stage, spec.name, spec.plugin, spec.distribution, spec.version)
     if missing:
         raise HipkinError(  # not MissingWeightsError: an OSError would lose this message in reporting_os_errors
@@ -549,6 +615,38 @@ def build_stage_entries(
             "--preset default (offline)"
         )
     return stages, notes
+
+
+def _note_weak_default(role: str, choice: StageChoice, stage: Any, notes: dict[str, Any]) -> None:
+    """A stage that fell back by itself to weights in :data:`WEAK_WEIGHTS` (its default checkpoint absent,
+    e.g. ``videopose3d`` without the official file picks ``videopose3d-sim``): noted, warned and the labels
+    marked meaningless, as a stand-in would be. Weights asked for by name are the user's choice."""
+    ran = stage.get_params().get("weights")
+    if choice.params.get("weights") is not None or str(ran) not in WEAK_WEIGHTS:
+        return
+    wanted = "its default weights (the official checkpoint, not in the weights cache)"
+    notes["substituted"].append({"role": role, "stage": choice.name, "wanted": wanted, "ran": str(ran)})
+    notes["messages"].append(
+        f"warning: {role} {choice.name}: {wanted} absent; ran with {ran} instead — {WEAK_WEIGHTS[str(ran)]}; "
+        "the labels are marked meaningless"
+    )
+    notes["meaningless"].append(f"{role} {choice.name} ran with {ran}: {WEAK_WEIGHTS[str(ran)]}")
+
+
+def chain_line(chain: Any) -> str:
+    """The chain's stages in order, each with the weights it runs (``pose2d:yolo-pose (weights yolo11n-pose)``)."""
+    parts = []
+    for role in ROLES:
+        entry = chain.stages.get(role)
+        if entry is None:
+            continue
+        weights = entry.stage.get_params().get("weights")
+        shown = ""
+        if weights is not None:
+            text = str(weights)
+            shown = f" (weights {Path(text).name if ('/' in text or os.sep in text) else text})"
+        parts.append(f"{role}:{entry.name or type(entry.stage).__name__}{shown}")
+    return " → ".join(parts)
 
 
 def label_views(
@@ -590,6 +688,7 @@ def label_views(
         raise ValidationError(f"--calibration: give two or more VIDEOs, one per camera; found {len(videos)}")
     if stride < 1:
         raise ValidationError(f"--stride: expected an integer >= 1, found {stride}")
+    check_time_flags(start, stop)
     names = None if cameras is None else [name.strip() for name in cameras.split(",")]
     try:
         offsets = None if video_offsets is None else [float(value) for value in video_offsets.split(",")]
@@ -728,6 +827,64 @@ def _run(chain: Any, clip: Any, frame_cache: Any, *, bars: bool = True) -> Any:
         return chain.run(clip, progress=progress, cache=frame_cache)
 
 
+def check_time_flags(start: float, stop: float | None) -> None:
+    """``--start``/``--stop`` as seconds of the video: a start >= 0, a stop after it."""
+    if not math.isfinite(start) or start < 0:
+        raise ValidationError(f"--start {start:g}: expected seconds from the video's beginning, 0 or more")
+    if stop is not None and (not math.isfinite(stop) or stop <= start):
+        raise ValidationError(f"--stop {stop:g}: expected a second after --start ({start:g})")
+
+
+def clip_span(clip: Any) -> tuple[float, float] | None:
+    """(first, last) second of the video ``clip`` labels, from its container's frame count and rate (None
+    when the container does not say how many frames it holds)."""
+    rate = float(clip.fps) * int(getattr(clip, "stride", 1))
+    count = int(getattr(clip, "frame_count", 0) or 0)
+    if count <= 0 or rate <= 0:
+        return None
+    last = (count - 1) / rate
+    if clip.stop_s is not None:
+        last = min(last, float(clip.stop_s))
+    return float(clip.start_s), last
+
+
+def _check_start(clip: Any, video: Path) -> None:
+    """Refuse a ``--start`` at or past the video's end before any model is built. The container's frame
+    count and rate give the duration; a start past it is confirmed by decoding (a variable-rate video's
+    rate may not match its clock) before it is refused."""
+    rate = float(clip.fps) * int(getattr(clip, "stride", 1))
+    count = int(getattr(clip, "frame_count", 0) or 0)
+    if not clip.start_s or count <= 0 or clip.start_s < count / rate:
+        return
+    frames = iter(clip)
+    try:
+        first = next(frames, None)
+    finally:
+        close = getattr(frames, "close", None)
+        if callable(close):
+            close()
+    if first is None:
+        raise ValidationError(
+            f"--start {clip.start_s:g}: {video} lasts {count / rate:.2f} s ({count} frames at {rate:g} fps); "
+            "expected a start before its end"
+        )
+
+
+def _check_imu_overlap(clip: Any, session: Any, imu: Path, offset: float) -> None:
+    """Refuse ``--offset`` that puts the video's time range wholly outside the IMU session, before labelling."""
+    span = clip_span(clip)
+    times = np.asarray(session.times, dtype=float)
+    if span is None or times.size == 0:
+        return
+    first, last = span[0] + offset, span[1] + offset
+    if last < times[0] or first > times[-1]:
+        raise ValidationError(
+            f"--offset {offset:+g}: the video's {span[0]:.3f}–{span[1]:.3f} s fall at {first:.3f}–{last:.3f} s on the "
+            f"IMU clock, outside the session --imu {imu} ({times[0]:.3f}–{times[-1]:.3f} s); no label would land on "
+            "it — check --offset (or leave it out to estimate it from the data)"
+        )
+
+
 def _report_video(clip: Any) -> None:
     if getattr(clip, "rotation", 0):
         console.print(
@@ -810,7 +967,7 @@ def _write_csv(path: Path, labels: Any, extra: dict[str, np.ndarray]) -> None:
     track = labels.track
     state = np.where(track.interpolated, "interpolated", np.where(track.found, "detected", "missing"))
     with open(path, "w", newline="", encoding="utf-8") as handle:
-        writer = csv.writer(handle)
+        writer = csv.writer(handle, lineterminator="\n")  # csv's default is CRLF
         writer.writerow(["time_s", *labels.angles.columns, *extra, "subject"])
         for row, (t, values) in enumerate(zip(labels.angles.times, labels.angles.values)):
             shown = ["" if not np.isfinite(v) else f"{v:.3f}" for v in values]
