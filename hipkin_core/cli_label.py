@@ -14,6 +14,12 @@ Outputs in ``--out DIR``: ``labels.csv``, ``labels.mot``, ``provenance.json``, `
 ``.cache/`` — the per-frame detections and 2D keypoints (:mod:`hipkin_core.label_cache`). While a run
 works, the cache lives beside the output (``.DIR.cache``), so a run that is interrupted resumes from
 it when started again with the same video, stages and ``--out``. See docs/label.md.
+
+The labels keep one row per video frame, at each frame's own time stamp. A video with dropped frames
+or a variable frame rate is labelled all the same: the filter runs on the nominal uniform grid (a
+skipped whole frame is a gap, an uneven step interpolated; :mod:`hipkin_core.frame_grid`), with a
+warning. Every warning is printed and kept in ``provenance.json`` (``warnings``). ``--start``/``--stop``
+and ``--imu``/``--offset`` are checked against the video's duration before any model is built.
 """
 
 from __future__ import annotations

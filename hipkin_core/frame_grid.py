@@ -64,9 +64,10 @@ class FrameTiming:
             f"{self.nominal_step_s * 1e3:.1f} ms, {1.0 / self.nominal_step_s:.3g} fps)"
         ]
         if self.dropped_steps:
-            parts.append(f"{self.dropped_steps} steps skip whole frames ({self.rows_inserted} dropped)")
+            gaps = f"{self.dropped_steps} gap{'s' if self.dropped_steps != 1 else ''}"
+            parts.append(f"frames dropped: {self.rows_inserted} ({gaps})")
         if self.uneven_steps:
-            parts.append(f"{self.uneven_steps} steps are uneven")
+            parts.append(f"uneven steps: {self.uneven_steps}")
         return (
             "; ".join(parts) + "; the labels keep each frame's own time stamp, a filter runs on the nominal grid "
             "(dropped frames are gaps, uneven frames interpolated; see provenance frame_timing)"

@@ -71,7 +71,7 @@ def dropped_frames_video(drop: list[int], length: int = 90) -> tuple[ArrayVideo,
 
 def test_a_dropped_frame_is_a_gap_for_the_filter_not_a_failure():
     video, truth, keep = dropped_frames_video([45])
-    with pytest.warns(FrameTimingWarning, match=r"dropped: .*1 steps skip whole frames \(1 dropped\)"):
+    with pytest.warns(FrameTimingWarning, match=r"dropped: .*frames dropped: 1 \(1 gap\)"):
         labels = chain(lifter=DepthLifter(), far_leg=FarLegConfig(enabled=False)).run(video)
     assert len(labels.angles) == len(keep)
     np.testing.assert_array_equal(labels.angles.times, video.times)  # on the video's own times
