@@ -34,6 +34,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from hipkin_core.errors import ValidationError
+from hipkin_core.qca_calibration import is_qca, read_qca
 from hipkin_core.tomlfile import parse_model, read_toml
 
 #: Tables of a Pose2Sim calibration file that are not cameras.
@@ -352,8 +353,10 @@ def parse_cameras(document: Mapping[str, Any], *, origin: str = "cameras") -> Ca
 
 
 def load_cameras(path: str | os.PathLike[str]) -> CameraRig:
-    """Read a calibration TOML (Pose2Sim's format, see the module docstring); errors name the file,
-    the camera table and the field."""
+    """Read a calibration TOML (Pose2Sim's format, see the module docstring), or a Qualisys
+    ``.qca.txt`` (:mod:`hipkin_core.qca_calibration`); errors name the file, the camera and the field."""
+    if is_qca(path):
+        return parse_cameras(read_qca(path), origin=str(path))
     return parse_cameras(read_toml(path, what="camera calibration file"), origin=str(path))
 
 
