@@ -35,6 +35,7 @@ import numpy as np
 from hipkin_core.camera_calibration import CameraCalibration, CameraRig
 from hipkin_core.containers import BoxTrack, Detections, JointAngles, Keypoints2D
 from hipkin_core.errors import LayoutMismatchError, ValidationError
+from hipkin_core.frame_grid import filter_on_grid, frame_timing
 from hipkin_core.label_cache import LabelCache
 from hipkin_core.labelling import (
     ChainStage,
@@ -252,7 +253,8 @@ class MultiViewLabellingChain(PerViewChain):
         )
         angles = unfiltered
         if "filter" in self.stages:
-            angles = self.stages["filter"].stage.apply(unfiltered)  # type: ignore[attr-defined]
+            timing = frame_timing(unfiltered.times, f"{views[0].source}: reference frame times")
+            angles = filter_on_grid(self.stages["filter"].stage.apply, unfiltered, timing)  # type: ignore[attr-defined]
         for video, view in zip(videos, views):
             _warn_tracking(video, view.track, stacklevel=3)
         provenance = {
