@@ -247,6 +247,54 @@ def errors_percent(trial: TrialData, pooled: bool, triangulator: Triangulator) -
     return out
 
 
+def checkerboard_check(wheel: Path, cache: Path) -> list[str]:
+    """How straight the demo's intrinsic checkerboard images (4 × 7 inner corners) come out after
+    undistortion with each reading of the QCA distortion: RMS px of the corners about the best plane
+    homography (0 for a perfect lens model; corner detection noise sets the floor)."""
+    import cv2
+
+    from hipkin_core.camera_calibration import CameraCalibration as Camera
+
+    calibration, _ = extract_trial(wheel, "Demo_SinglePerson", cache)
+    rig = load_cameras(calibration)
+    grid = np.array([[i, j] for j in range(7) for i in range(4)], dtype=np.float64)
+    readings = {"as written": 1.0, "÷ 64 (Pose2Sim)": 64.0, "none": np.inf}
+    lines = ["| distortion | " + " | ".join(CAMERAS) + " |", "|---|" + "---|" * len(CAMERAS)]
+    with zipfile.ZipFile(wheel) as archive:
+        images = {
+            camera: [
+                cv2.imdecode(np.frombuffer(archive.read(name), np.uint8), cv2.IMREAD_GRAYSCALE)
+                for name in sorted(archive.namelist())
+                if f"intrinsics/int_{camera}_img/" in name and name.endswith(".jpg")
+            ]
+            for camera in CAMERAS
+        }
+    corners = {camera: [] for camera in CAMERAS}
+    for camera, found in images.items():
+        for image in found:
+            ok, points = cv2.findChessboardCorners(image, (4, 7))
+            if ok:
+                criteria = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 30, 0.01)
+                corners[camera].append(cv2.cornerSubPix(image, points, (5, 5), (-1, -1), criteria).reshape(-1, 2))
+    for label, divide in readings.items():
+        cells = []
+        for name in CAMERAS:
+            base = rig.camera(name)
+            camera = Camera.create(
+                name, base.image_size, base.intrinsics, base.rotation, base.translation, tuple(base.distortion / divide)
+            )
+            k = camera.intrinsics
+            residuals = []
+            for points in corners[name]:
+                ideal = camera.undistort(points) * [k[0, 0], k[1, 1]] + [k[0, 2], k[1, 2]]
+                homography, _ = cv2.findHomography(grid, ideal, 0)
+                fitted = cv2.perspectiveTransform(grid[None], homography)[0]
+                residuals.append(np.sqrt(((fitted - ideal) ** 2).sum(axis=1).mean()))
+            cells.append(f"{np.mean(residuals):.3f} ({len(residuals)} images)")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def _stats(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(as labelled, after the legs' best swap) errors of the evaluated keypoints, flattened."""
     direct, best = values[..., 0], values[..., 1]
@@ -331,6 +379,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     for trial in trials:
         found = sum(int(track.found.sum()) for track in trial.tracks)
         print(f"{trial.name}: {len(trial.tracks[0])} frames × {len(trial.cameras)} views, subject box in {found}")
+    print("\n### Distortion check: the demo's checkerboard images undistorted, RMS px about a plane\n")
+    print("\n".join(checkerboard_check(wheel, args.cache)))
     print("\n### Calibration check: leave-one-view-out reprojection, median px (body joints, all models)")
     print("(the floor every model shares: calibration, synchronisation and the models' common biases)\n")
     print("\n".join(calibration_check(trials, triangulator)))
