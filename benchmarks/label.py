@@ -5,6 +5,8 @@ Chains (built exactly as ``hipkin label`` builds them, :func:`hipkin_core.cli_la
   default        the offline default preset: yolov8 (shipped YOLO11n-pose weights) → iou → yolo-pose (flip
                  test) → sagittal-2d → savgol
   default-noflip the same without yolo-pose's flip test (what the flip costs)
+  blazepose-heavy / blazepose-full
+                 the default preset with BlazePose GHUM heavy / full (LiteRT) as the 2D model
   paper          ``--preset paper --allow-random-weights``: ViTPose-B with random weights (torch), and the
                  stand-ins the command runs where the paper's weights are absent here (yolov8n → the shipped
                  YOLO11n-pose, the official VideoPose3D → the shipped sim lifter; the lifter is 64 channels,
@@ -18,7 +20,7 @@ split: time inside each stage's calls (detect_batch, track, estimate_batch, lift
 ``decode + glue`` = the driver's run minus those (video decoding, crops handled outside the models,
 checks), ``outputs`` = writing the files. Weights are random where named: speed does not depend on them.
 
-    python benchmarks/label.py [VIDEO] [--frames 60] [--chains default,default-noflip,paper,paper-onnx] [--no-overlay]
+    python benchmarks/label.py [VIDEO] [--frames 60] [--chains default,default-noflip,blazepose-heavy,blazepose-full,paper,paper-onnx] [--no-overlay]
 """
 
 from __future__ import annotations
@@ -48,6 +50,8 @@ METHODS = {
 CHAINS = {
     "default": ("default", {}),
     "default-noflip": ("default", {}),
+    "blazepose-heavy": ("default", {"pose2d": "blazepose-heavy"}),
+    "blazepose-full": ("default", {"pose2d": "blazepose-full"}),
     "paper": ("paper", {}),
     "paper-onnx": ("paper", {"detector": "yolov8-onnx", "pose2d": "vitpose-base-onnx", "lifter": "videopose3d-onnx"}),
 }
@@ -58,7 +62,7 @@ EXTRA_SETS = {"default-noflip": ["pose2d.flip_test=false"]}
 
 def timed_chain(name: str, frames: int, fps: float):
     preset, names = CHAINS[name]
-    sets = (ONNX_PARAMS if names else []) + EXTRA_SETS.get(name, [])
+    sets = (ONNX_PARAMS if name == "paper-onnx" else []) + EXTRA_SETS.get(name, [])
     config = build_config(preset, None, {role: names.get(role) for role in METHODS} | {"pose3d": None}, sets)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -93,7 +97,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("video", nargs="?", type=Path, default=SAMPLE)
     parser.add_argument("--frames", type=int, default=60)
-    parser.add_argument("--chains", default="default,default-noflip,paper,paper-onnx")
+    parser.add_argument("--chains", default="default,default-noflip,blazepose-heavy,blazepose-full,paper,paper-onnx")
     parser.add_argument("--no-overlay", action="store_true")
     args = parser.parse_args()
     print(machine_line())

@@ -70,8 +70,13 @@ OPTIONAL_ROLES = ("pose2d", "lifter", "pose3d", "filter")
 DEFAULT_PRESET: dict[str, Any] = {
     "detector": {"name": "yolov8", "params": {"weights": "yolo11n-pose"}},
     "tracker": {"name": "iou", "params": {"select": "moving"}},
-    #: yolo-pose also runs each crop mirrored (flip_test): the sample clip's largest knee jump 16.5 -> 14.5 deg.
-    "pose2d": {"name": "yolo-pose", "params": {"weights": "yolo11n-pose", "flip_test": True}},
+    #: BlazePose GHUM heavy (LiteRT; weights from the npm package @mediapipe/pose, `make install`); where
+    #: it cannot run, yolo-pose with YOLO11n-pose, each crop also mirrored (flip_test) — said and recorded.
+    "pose2d": {
+        "name": "blazepose-heavy",
+        "params": {},
+        "fallback": {"name": "yolo-pose", "params": {"weights": "yolo11n-pose", "flip_test": True}},
+    },
     "angles": "sagittal-2d",
     "filter": {"name": "savgol", "params": {"window_s": 0.3}},
     "batch_size": 8,
@@ -588,7 +593,10 @@ def build_stage_entries(
             continue
         spec = _spec(registry, StageKind(role), role, choice.name)
         try:
-            stage = spec.create(**choice.params)
+            if choice.fallback is not None:
+                spec, choice, stage = _create_or_fall_back(registry, role, spec, choice, notes)
+            else:
+                stage = spec.create(**choice.params)
         except TypeError as error:  # a parameter the stage does not take
             taken = _accepted_params(spec.load_factory())
             unknown = sorted(set(choice.params) - set(taken)) if taken is not None else []
@@ -621,6 +629,28 @@ def build_stage_entries(
             "--preset default (offline)"
         )
     return stages, notes
+
+
+def _create_or_fall_back(
+    registry: Any, role: str, spec: Any, choice: StageChoice, notes: dict[str, Any]
+) -> tuple[Any, StageChoice, Any]:
+    """``choice``'s stage, or its ``fallback``'s where it cannot be built here (its weights are not on this
+    machine, or a module it needs is not installed): printed, and recorded in ``substituted``."""
+    from hipkin_core.errors import PluginLoadError
+
+    assert choice.fallback is not None
+    try:
+        return spec, choice, spec.create(**choice.params)
+    except (MissingWeightsError, PluginLoadError) as error:
+        fallback = choice.fallback
+        notes["substituted"].append(
+            {"role": role, "stage": choice.name, "wanted": choice.name, "ran": fallback.name, "reason": str(error)}
+        )
+        notes["messages"].append(
+            f"{role} {choice.name} is not available here ({error}); ran its fallback {fallback.name}"
+        )
+        fallback_spec = _spec(registry, StageKind(role), role, fallback.name)
+        return fallback_spec, fallback, fallback_spec.create(**fallback.params)
 
 
 def _note_weak_default(role: str, choice: StageChoice, stage: Any, notes: dict[str, Any]) -> None:

@@ -96,12 +96,15 @@ _ROLE_KINDS: dict[str, StageKind] = {
 
 
 class StageChoice(BaseModel):
-    """A stage by registry name, with the keyword parameters to build it."""
+    """A stage by registry name, with the keyword parameters to build it, and optionally a ``fallback``
+    choice built instead where this one cannot be built here (its weights are not on the machine, or a
+    module it needs is not installed) — ``hipkin label`` says so and records it in the provenance."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     name: str = Field(min_length=1)
     params: dict[str, Any] = Field(default_factory=dict)
+    fallback: StageChoice | None = None
 
 
 def _choice(value: Any) -> Any:

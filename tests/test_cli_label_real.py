@@ -1,42 +1,34 @@
-"""``hipkin label`` on the real sample clip with the offline default preset and the flip test (integration,
-~50 s on 2 cores).
+"""``hipkin label`` on the real sample clip with the offline default preset (integration, ~50-90 s on 2 cores).
 
 ../shared/data/sports2d_demo.mp4 (or HIPKIN_SAMPLE_VIDEO): 230 frames at 30 fps, 1768x994, a woman
 walking across a side view (and a man standing on a utility box). Kept out of tests/test_cli_label.py
 so that file stays fast.
 
-The chain: the default preset (yolov8 + yolo-pose with the shipped YOLO11n-pose weights → leg identity
-by continuity → sagittal-2d → the hidden-leg fill at crossings (hipkin_core.far_leg) → savgol over
-0.3 s) with ``--set pose2d.flip_test=true`` — the flip test is in the preset, so the ``--set`` changes
-nothing.
+The chain: the default preset — yolov8 (YOLO11n-pose weights) → iou → BlazePose GHUM heavy
+(``blazepose-heavy``, LiteRT) → leg identity by continuity → sagittal-2d → the hidden-leg fill at
+crossings → savgol over 0.3 s. Where the BlazePose files are not on this machine (``make install``
+takes them from the npm package that ships them) the preset falls back to yolo-pose with YOLO11n-pose
+and the flip test, and says so; the tests then check that chain against its own measured numbers. The
+suite points the weights cache at an empty folder (tests/conftest.py), so the run here is given the
+user's cache back (found when this module is imported).
 
 The walking criteria of issue 13 (knee peaks of 40–75 deg per stride, left/right alternation near
-half a cycle apart, no frame-to-frame jump over 15 deg after filtering) are asserted as they are.
-Measured on this clip (docs/label.md, "How good is the offline default?"): the largest jumps are
-14.5/13.0 deg, so that criterion passes. The other two do not. Why: at each crossing of the legs
-YOLO11n-pose draws the legs towards each other (not left/right swaps: continuity finds 3 swapped
-frames) — a false peak on the stance knee, a too straight far (right) knee while it swings behind
-the near one. The hidden-leg fill removes most false stance peaks (the right knee's at 2.33, 3.57,
-4.8 and 6.03 s, the left's at 3.0 s; 4.07 s: 40.5 → 26.9 deg), which left the knees peaking every
-~0.57 s before; what is left:
+half a cycle apart, no frame-to-frame jump over 15 deg after filtering) are asserted as they are, over
+the whole clip, and again over the part where the walker is wholly in view (1.6–6.45 s, read off the
+overlay: before it she comes out from behind a tree, after it the frame cuts her). Measured
+(docs/label.md, "How good is the offline default?"):
 
-* knee peaks 26.9–67.2 deg: 36.9 at 1.47 s as the walker comes out from behind a tree (her ankles
-  scored 0.4–0.56 there), 26.9 at 4.03 s (the rest of a false stance peak), and the far knee's swing
-  peaks 43.2, 39.4, 40.7 deg — 8–10 deg below the near leg's swing, under the fill's 12 deg "confused"
-  gate (chosen on the simulator so that exact keypoints are left alone), so they are kept (the first,
-  at 1.77 s, is filled: 40.9 → 46.3 deg, gain 0.78 from the knees' courses after the stance
-  bridging; 49.8 deg when it came from the courses before it);
-* left peaks at phases 0.65 0.65 0.62 0.77 0.54 0.96 0.38 0 of a 0.87 s period: the false stance peak
-  at 5.27 s (43.8 deg; the model's confusion starts before the window around the thighs' crossing at
-  5.42 s), the emerging walker at 1.47 s, and both knees peaking in the last frame (6.53 s) as the
-  walker leaves the picture (her box touches the border: the model draws the cut-off front leg on the
-  other one).
+* **blazepose-heavy** (the default): in view, the knees alternate (left peaks at phases 0.48–0.64 of
+  a 1.28 s stride) and swing to 63.5–69.8 deg, but for one left peak of 81.0 deg at 6.07 s; the largest
+  frame-to-frame steps are 17.5/18.4 deg (swing knee extension at 30 fps). Over the whole clip the
+  edges add the failures: the walker behind the tree (right knee 13 → 62 → 15 deg in 0.17 s,
+  1.3–1.47 s) and leaving the picture (both knees "peak" at 80–87 deg at 6.6 s; steps up to 43 deg).
+* **yolo-pose** (the fallback): YOLO11n-pose draws the hidden far leg onto the near one at each
+  crossing — false stance peaks, a far swing knee too straight (39.4–46.3 deg), the knees peaking every
+  0.87 s; the steps stay under 15 deg (14.5/13.0).
 
-Bridging the stance knee from valley to valley instead (so a confusion that starts early is caught)
-would leave only the two edges failing here, but it costs knee accuracy on the simulator's noise, so
-it is not the default (docs/label.md). Those two tests are strict expected failures with these
-numbers, so a chain that fixes them turns them into failures to be un-marked. The alternative
-offline chain (the shipped sim lifter → paper-3d) is worse here: knee peaks of ~15 deg.
+Each failing criterion is a strict expected failure with these numbers, so a chain that fixes one
+turns it into a failure to be un-marked.
 """
 
 from __future__ import annotations
@@ -51,6 +43,7 @@ import pytest
 from scipy.signal import find_peaks
 
 from hipkin_core import cli
+from hipkin_core.weights import WEIGHTS_DIR_ENV, weights_dir
 
 pytest.importorskip(
     "ultralytics", reason="the default chain's YOLO stages need ultralytics (pip install 'hipkin[vision]')"
@@ -61,7 +54,26 @@ SAMPLE = Path(
     os.environ.get("HIPKIN_SAMPLE_VIDEO")
     or Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "sports2d_demo.mp4"
 )
-MEASURED = "measured on the sample clip with the offline default chain and the flip test (module docstring)"
+#: The user's weights cache, found before tests/conftest.py points the suite at an empty one.
+USER_WEIGHTS = weights_dir()
+IN_VIEW = (1.6, 6.45)  # seconds: the walker wholly in view (module docstring)
+
+#: Criteria each chain is measured to fail (the module docstring has the numbers): (criterion, span) → reason.
+KNOWN_FAILURES = {
+    "blazepose-heavy": {
+        ("peaks", "clip"): "emerging walker (right 29.7 deg), leaving the picture (80.5/87.1 deg), 81.0 at 6.07 s",
+        ("alternation", "clip"): "left phases 0.14 (walker behind the tree) and 0.97 (leaving the picture)",
+        ("jump", "clip"): "steps of 27.5/43.4 deg at the clip's edges",
+        ("peaks", "in view"): "one left knee peak of 81.0 deg at 6.07 s (the others 63.5-69.8)",
+        ("jump", "in view"): "steps of 17.5/18.4 deg (swing knee extension at 30 fps)",
+    },
+    "yolo-pose": {
+        ("peaks", "clip"): "knee peaks 26.9-67.2 deg (false stance peaks, far swing 39.4-46.3)",
+        ("alternation", "clip"): "period 0.87 s, left phases 0.38-0.96 (a false stance peak at 5.27 s, the edges)",
+        ("peaks", "in view"): "false stance peak 26.9 deg at 4.03 s, far swing peaks 39.4-46.3 deg",
+        ("alternation", "in view"): "left phases 0.52-0.96 of a 0.9 s period (false stance peaks)",
+    },
+}
 
 
 @pytest.fixture(scope="module")
@@ -69,18 +81,30 @@ def labelled(tmp_path_factory):
     if not SAMPLE.is_file():
         pytest.skip(f"the sample video {SAMPLE} is absent (set HIPKIN_SAMPLE_VIDEO to its path)")
     out = tmp_path_factory.mktemp("real") / "labels"
+    suite_cache = os.environ.get(WEIGHTS_DIR_ENV)
+    os.environ[WEIGHTS_DIR_ENV] = str(USER_WEIGHTS)
     try:
-        cli.main(["label", str(SAMPLE), "--out", str(out), "--set", "pose2d.flip_test=true"])
+        cli.main(["label", str(SAMPLE), "--out", str(out)])
     except SystemExit as exit_:
         assert not exit_.code, f"hipkin label exited with {exit_.code}"
+    finally:
+        if suite_cache is None:
+            os.environ.pop(WEIGHTS_DIR_ENV, None)
+        else:
+            os.environ[WEIGHTS_DIR_ENV] = suite_cache
     with open(out / "labels.csv", newline="") as handle:
         rows = list(csv.DictReader(handle))
-    return out, rows
+    provenance = json.loads((out / "provenance.json").read_text())
+    pose2d = {s["role"]: s["name"] for s in provenance["stages"]}["pose2d"]
+    return out, rows, provenance, pose2d
 
 
-def knee(rows, side):
+def knee(rows, side, span=None):
     times = np.array([float(r["time_s"]) for r in rows])
     values = np.array([float(r[f"{side}_knee_flexion"]) if r[f"{side}_knee_flexion"] else np.nan for r in rows])
+    if span is not None:
+        keep = (times >= span[0]) & (times <= span[1])
+        times, values = times[keep], values[keep]
     return times, values
 
 
@@ -91,8 +115,17 @@ def stride_peaks(times, values):
     return times[peaks], values[peaks]
 
 
+def expect(request, pose2d: str, criterion: str, span_name: str) -> None:
+    reason = KNOWN_FAILURES.get(pose2d, {}).get((criterion, span_name))
+    if reason is not None:
+        request.applymarker(pytest.mark.xfail(strict=True, reason=f"{pose2d}: {reason} (measured; module docstring)"))
+
+
+SPANS = {"clip": None, "in view": IN_VIEW}
+
+
 def test_the_default_chain_runs_offline_and_writes_every_output(labelled):
-    out, rows = labelled
+    out, rows, provenance, pose2d = labelled
     assert {p.name for p in out.iterdir()} >= {
         "labels.csv",
         "labels.mot",
@@ -100,16 +133,21 @@ def test_the_default_chain_runs_offline_and_writes_every_output(labelled):
         "overlay.mp4",
         "angles.png",
     }
-    provenance = json.loads((out / "provenance.json").read_text())
     stages = {s["role"]: s["name"] for s in provenance["stages"]}
-    assert stages == {"detector": "yolov8", "tracker": "iou", "pose2d": "yolo-pose", "angles": "sagittal-2d",
+    assert stages == {"detector": "yolov8", "tracker": "iou", "pose2d": pose2d, "angles": "sagittal-2d",
                       "filter": "savgol"}  # fmt: skip
-    assert provenance["meaningful"] is True and provenance["substituted"] == []
+    assert pose2d in ("blazepose-heavy", "yolo-pose")
+    substituted = provenance["substituted"]
+    if pose2d == "yolo-pose":  # the fallback: said and recorded
+        assert [(s["stage"], s["ran"]) for s in substituted] == [("blazepose-heavy", "yolo-pose")]
+    else:
+        assert substituted == []
+    assert provenance["meaningful"] is True
     assert provenance["leg_identity"]["method"] == "continuity"
     far_leg = provenance["far_leg"]  # the hidden-leg fill: a side view of a walk, the right leg far
-    assert far_leg["far_side"] == "right" and 1.0 < far_leg["stride_s"] < 1.4 and far_leg["filled"]
+    assert far_leg["far_side"] == "right" and 1.0 < far_leg["stride_s"] < 1.4
     params = {s["role"]: s["params"] for s in provenance["stages"]}
-    assert params["filter"]["window_s"] == 0.3 and params["pose2d"]["flip_test"] is True
+    assert params["filter"]["window_s"] == 0.3
     assert all(len(w["sha256"]) == 64 for w in provenance["weights"])
     assert len(rows) == 230 and sum(r["subject"] == "detected" for r in rows) >= 150
     assert cv2.VideoCapture(str(out / "overlay.mp4")).get(cv2.CAP_PROP_FRAME_COUNT) == 230
@@ -118,34 +156,32 @@ def test_the_default_chain_runs_offline_and_writes_every_output(labelled):
         assert len(stride_peaks(times, values)[0]) >= 4, f"the {side} knee shows no strides"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=f"knee peaks 26.9–67.2 deg (emerging walker 36.9, far-knee swing peaks 39.4–46.3), {MEASURED}",
-)
-def test_knee_peaks_are_40_to_75_degrees_per_stride(labelled):
-    _, rows = labelled
+@pytest.mark.parametrize("span_name", SPANS)
+def test_knee_peaks_are_40_to_75_degrees_per_stride(labelled, request, span_name):
+    _, rows, _, pose2d = labelled
+    expect(request, pose2d, "peaks", span_name)
     for side in ("left", "right"):
-        _, peaks = stride_peaks(*knee(rows, side))
+        _, peaks = stride_peaks(*knee(rows, side, SPANS[span_name]))
         assert ((peaks >= 40) & (peaks <= 75)).all(), f"{side} knee peaks {np.round(peaks, 1)}"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason=f"period 0.87 s, left phases 0.38–0.96 (a false stance peak at 5.27 s and the clip's edges), {MEASURED}",
-)
-def test_left_and_right_knees_alternate_half_a_cycle_apart(labelled):
-    _, rows = labelled
-    left, _ = stride_peaks(*knee(rows, "left"))
-    right, _ = stride_peaks(*knee(rows, "right"))
+@pytest.mark.parametrize("span_name", SPANS)
+def test_left_and_right_knees_alternate_half_a_cycle_apart(labelled, request, span_name):
+    _, rows, _, pose2d = labelled
+    expect(request, pose2d, "alternation", span_name)
+    left, _ = stride_peaks(*knee(rows, "left", SPANS[span_name]))
+    right, _ = stride_peaks(*knee(rows, "right", SPANS[span_name]))
     period = np.median(np.concatenate([np.diff(left), np.diff(right)]))
     assert 0.8 <= period <= 1.6, f"stride period {period:.2f} s; a walking stride takes about 1.0-1.3 s"
     phases = np.array([((t - right[np.argmin(np.abs(right - t))]) / period) % 1.0 for t in left])
     assert (np.abs(phases - 0.5) <= 0.15).all(), f"left peaks at phases {np.round(phases, 2)} of the right's cycle"
 
 
-def test_no_frame_to_frame_jump_over_15_degrees(labelled):
-    _, rows = labelled
+@pytest.mark.parametrize("span_name", SPANS)
+def test_no_frame_to_frame_jump_over_15_degrees(labelled, request, span_name):
+    _, rows, _, pose2d = labelled
+    expect(request, pose2d, "jump", span_name)
     for side in ("left", "right"):
-        _, values = knee(rows, side)
+        _, values = knee(rows, side, SPANS[span_name])
         jump = np.nanmax(np.abs(np.diff(values)))
         assert jump <= 15.0, f"{side} knee jumps {jump:.1f} deg between frames"

@@ -131,6 +131,11 @@ class BlazePoseLandmarks(Pose2D):
         return f"blazepose-{self.variant}"
 
     @property
+    def weights_file(self) -> Path:
+        """The ``.tflite`` file this stage runs (recorded in the labels' provenance)."""
+        return self._path
+
+    @property
     def content_sha256(self) -> str:
         """A SHA-256 of the settings and the model file's bytes (the keypoint cache's key)."""
         digest = hashlib.sha256(repr(sorted(self.get_params().items())).encode())
