@@ -15,8 +15,10 @@ model the library's own stages run on every view: detector ``yolov8`` (yolo11n-p
 
 Reported per joint group: median and 90th percentile, the share of gross errors (> 10 % of the
 height) and the same after a best-of-swap check of the legs (hip, knee and ankle exchanged left↔right
-in ``v`` where that fits the reference better: a left/right confusion, not a misplaced joint), and
-the keypoints the model gave (coverage). Keypoints are the models' raw output (no leg-identity
+in ``v`` where that fits the reference better: a left/right confusion, not a misplaced joint), the
+share of keypoints outside the subject's box (+10 %) and the share *on another person* (nearer that
+person's same joint, from a full-frame YOLO11n-pose pass, than the subject's reference, and within
+10 % of the height of it), and the keypoints evaluated (coverage). Keypoints are the models' raw output (no leg-identity
 correction), whatever their score.
 
     .venv/bin/python benchmarks/pose2d_multiview.py [--wheel pose2sim-0.10.49-py3-none-any.whl]
@@ -104,6 +106,41 @@ def track_view(video: VideoFile, store: Path) -> BoxTrack:
     return track
 
 
+def bystanders_view(video: VideoFile, track: BoxTrack, store: Path) -> np.ndarray:
+    """(T, P, 17, 2): the full-frame YOLO11n-pose keypoints of everyone in the frame except the subject
+    (the person whose box overlaps the subject's tracked box most); NaN where fewer people."""
+    if store.exists():
+        return np.load(store)["others"]
+    from ultralytics import YOLO
+
+    from hipkin_core.weights import resolve
+
+    model = YOLO(str(resolve("yolo11n-pose", get_registry().weights)))
+    rows = []
+    for frame in video:
+        result = model.predict(frame.image, imgsz=640, conf=0.25, verbose=False, device="cpu")[0]
+        boxes = result.boxes.xyxy.cpu().numpy()
+        keypoints = result.keypoints.xy.cpu().numpy() if result.keypoints is not None else np.zeros((0, 17, 2))
+        subject = track.boxes[frame.index]
+        if len(boxes) and np.isfinite(subject).all():
+            keep = np.arange(len(boxes)) != int(np.argmax(_iou(boxes, subject)))
+            keypoints = keypoints[keep]
+        rows.append(np.where(keypoints == 0, np.nan, keypoints))
+    width = max(1, max(len(r) for r in rows))
+    others = np.full((len(rows), width, 17, 2), np.nan)
+    for index, row in enumerate(rows):
+        others[index, : len(row)] = row
+    np.savez(store, others=others)
+    return others
+
+
+def _iou(boxes: np.ndarray, box: np.ndarray) -> np.ndarray:
+    low, high = np.maximum(boxes[:, :2], box[:2]), np.minimum(boxes[:, 2:], box[2:])
+    inter = np.prod(np.clip(high - low, 0, None), axis=1)
+    area = np.prod(boxes[:, 2:] - boxes[:, :2], axis=1) + np.prod(box[2:] - box[:2])
+    return inter / np.maximum(area - inter, 1e-9)
+
+
 def pose_view(model: str, video: VideoFile, track: BoxTrack, store: Path) -> tuple[Keypoints2D, float]:
     """The model's keypoints on the view and the seconds they took (cached: the first run's)."""
     if store.exists():
@@ -125,6 +162,7 @@ class TrialData:
     cameras: tuple[CameraCalibration, ...]
     tracks: list[BoxTrack]
     keypoints: dict[str, list[Keypoints2D]]  # model → one per view
+    others: list[np.ndarray]  # per view: (T, P, 17, 2) the other people's YOLO keypoints
 
 
 def load_trial(wheel: Path, trial: str, cache: Path, timings: dict[str, float]) -> TrialData:
@@ -132,7 +170,7 @@ def load_trial(wheel: Path, trial: str, cache: Path, timings: dict[str, float]) 
     rig = load_cameras(calibration)
     store = cache / "keypoints" / trial.replace("/", "_")
     store.mkdir(parents=True, exist_ok=True)
-    tracks, keypoints = [], {model: [] for model in MODELS}
+    tracks, others, keypoints = [], [], {model: [] for model in MODELS}
     cameras = []
     for camera_name, path in zip(CAMERAS, videos):
         video = VideoFile(path)
@@ -148,11 +186,12 @@ def load_trial(wheel: Path, trial: str, cache: Path, timings: dict[str, float]) 
         cameras.append(camera)
         track = track_view(video, store / f"{camera_name}_track.npz")
         tracks.append(track)
+        others.append(bystanders_view(video, track, store / f"{camera_name}_others.npz"))
         for model in MODELS:
             found, seconds = pose_view(model, video, track, store / f"{camera_name}_{model.split()[0]}.npz")
             keypoints[model].append(found)
             timings[model] = timings.get(model, 0.0) + seconds
-    return TrialData(trial, tuple(cameras), tracks, keypoints)
+    return TrialData(trial, tuple(cameras), tracks, keypoints, others)
 
 
 def reference(
@@ -302,6 +341,25 @@ def _stats(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return direct[valid], best[valid]
 
 
+def _on_someone_else(trials: Sequence[TrialData], model: str, columns: Sequence[int]) -> float:
+    """% of the model's keypoints (of ``columns``) nearer another person's same joint (full-frame YOLO)
+    than the pooled reference's joint of the subject, and within 10 % of the box height of it."""
+    near, total = 0, 0
+    for trial in trials:
+        for view, track in enumerate(trial.tracks):
+            xy = trial.keypoints[model][view].xy[:, columns]
+            target = reference(trial, view, list(MODELS), Triangulator())[:, columns]
+            others = trial.others[view][:, :, columns]  # (T, P, J, 2)
+            height = (track.boxes[:, 3] - track.boxes[:, 1])[:, None]
+            to_subject = np.linalg.norm(xy - target, axis=-1)
+            with np.errstate(invalid="ignore"):
+                to_other = np.nanmin(np.linalg.norm(xy[:, None] - others, axis=-1), axis=1, initial=np.inf)
+            given = np.isfinite(xy).all(axis=-1) & np.isfinite(to_subject)
+            near += int((given & (to_other < to_subject) & (to_other < 0.1 * height)).sum())
+            total += int(given.sum())
+    return 100.0 * near / max(total, 1)
+
+
 def _outside_box(trials: Sequence[TrialData], model: str, columns: Sequence[int], margin: float = 0.1) -> float:
     """% of the model's keypoints (of ``columns``) outside the subject's box grown by ``margin`` of its
     height on each side: on something else (e.g. another person), whatever the reference says."""
@@ -335,8 +393,8 @@ def table(trials: Sequence[TrialData], triangulator: Triangulator) -> list[str]:
     boxes = sum(int(track.found.sum()) for trial in trials for track in trial.tracks)
     lines = [
         "| model | joints | pooled median % | p90 % | gross > 10 % | gross, legs best-swapped | "
-        "own-ref median % | p90 % | gross | outside the box | evaluated |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "own-ref median % | p90 % | gross | outside the box | on another person | evaluated |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for model in MODELS:
         both = np.concatenate([errors[model] for errors in pooled], axis=1)
@@ -346,11 +404,12 @@ def table(trials: Sequence[TrialData], triangulator: Triangulator) -> list[str]:
             d, b = _stats(both[:, :, columns])
             o, _ = _stats(alone[:, :, columns])
             outside = _outside_box(trials, model, columns)
+            elsewhere = _on_someone_else(trials, model, columns)
             lines.append(
                 f"| {model} | {group} | {np.median(d):.1f} | {np.percentile(d, 90):.1f} | "
                 f"{100 * np.mean(d > GROSS_PERCENT):.1f} % | {100 * np.mean(b > GROSS_PERCENT):.1f} % | "
                 f"{np.median(o):.1f} | {np.percentile(o, 90):.1f} | {100 * np.mean(o > GROSS_PERCENT):.1f} % | "
-                f"{outside:.1f} % | {100 * d.size / (boxes * len(columns)):.0f} % |"
+                f"{outside:.1f} % | {elsewhere:.1f} % | {100 * d.size / (boxes * len(columns)):.0f} % |"
             )
     return lines
 
