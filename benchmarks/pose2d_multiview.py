@@ -31,10 +31,13 @@ pose2sim==0.10.49`` (51 MB; pose2sim is not installed). Keypoints are cached per
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
 import os
 import subprocess
 import sys
 import time
+import tomllib
 import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -141,18 +144,58 @@ def _iou(boxes: np.ndarray, box: np.ndarray) -> np.ndarray:
     return inter / np.maximum(area - inter, 1e-9)
 
 
-def pose_view(model: str, video: VideoFile, track: BoxTrack, store: Path) -> tuple[Keypoints2D, float]:
+def model_key(model: str) -> str:
+    """The cache name of a model with its parameters: stage name and a digest of the parameters."""
+    name, params = MODELS[model]
+    digest = hashlib.sha1(json.dumps(params, sort_keys=True, default=str).encode()).hexdigest()[:8]
+    return f"{name}-{digest}"
+
+
+def set_params(options: Sequence[str]) -> None:
+    """``MODEL:KEY=VALUE`` (VALUE a TOML value, e.g. 1.2, true, "x") added to that model's parameters."""
+    for option in options:
+        model, _, assignment = option.partition(":")
+        key, _, value = assignment.partition("=")
+        if model not in MODELS or not key or not value:
+            raise SystemExit(f"--param {option!r}: expected MODEL:KEY=VALUE with MODEL one of {list(MODELS)}")
+        MODELS[model][1][key] = tomllib.loads(f"v = {value}")["v"]
+
+
+def code_version() -> str:
+    """The checkout's commit, and whether the 2D model plugins differ from it (uncommitted edits)."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True)
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "plugins/pose2d"], cwd=root, capture_output=True, text=True
+        )
+    except OSError:
+        return "code: not a git checkout"
+    edits = "uncommitted edits in plugins/pose2d" if dirty.stdout.strip() else "plugins/pose2d as committed"
+    return f"code: {commit.stdout.strip() or '?'} ({edits})"
+
+
+#: model → the code versions its keypoints were computed with (the cache records them).
+COMPUTED_WITH: dict[str, set[str]] = {}
+
+
+def pose_view(
+    model: str, video: VideoFile, track: BoxTrack, store: Path, refresh: bool = False
+) -> tuple[Keypoints2D, float]:
     """The model's keypoints on the view and the seconds they took (cached: the first run's)."""
-    if store.exists():
+    if store.exists() and not refresh:
         data = np.load(store)
         keypoints = Keypoints2D(data["values"], "coco17", fps=video.fps, image_size=video.image_size, times=track.times)
+        COMPUTED_WITH.setdefault(model, set()).add(str(data["code"]) if "code" in data else "code: not recorded")
         return keypoints, float(data["seconds"])
     name, params = MODELS[model]
     stage = get_registry().get("pose2d", name, **params)
     start = time.perf_counter()
     keypoints = stage.estimate_video(video, track, batch_size=16)
     seconds = time.perf_counter() - start
-    np.savez(store, values=keypoints.values, seconds=seconds)
+    version = code_version()
+    COMPUTED_WITH.setdefault(model, set()).add(version)
+    np.savez(store, values=keypoints.values, seconds=seconds, code=version)
     return keypoints, seconds
 
 
@@ -165,7 +208,7 @@ class TrialData:
     others: list[np.ndarray]  # per view: (T, P, 17, 2) the other people's YOLO keypoints
 
 
-def load_trial(wheel: Path, trial: str, cache: Path, timings: dict[str, float]) -> TrialData:
+def load_trial(wheel: Path, trial: str, cache: Path, timings: dict[str, float], refresh: bool = False) -> TrialData:
     calibration, videos = extract_trial(wheel, trial, cache)
     rig = load_cameras(calibration)
     store = cache / "keypoints" / trial.replace("/", "_")
@@ -188,7 +231,7 @@ def load_trial(wheel: Path, trial: str, cache: Path, timings: dict[str, float]) 
         tracks.append(track)
         others.append(bystanders_view(video, track, store / f"{camera_name}_others.npz"))
         for model in MODELS:
-            found, seconds = pose_view(model, video, track, store / f"{camera_name}_{model.split()[0]}.npz")
+            found, seconds = pose_view(model, video, track, store / f"{camera_name}_{model_key(model)}.npz", refresh)
             keypoints[model].append(found)
             timings[model] = timings.get(model, 0.0) + seconds
     return TrialData(trial, tuple(cameras), tracks, keypoints, others)
@@ -419,20 +462,24 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--wheel", type=Path, default=None)
     parser.add_argument("--trials", nargs="+", default=["Demo_SinglePerson", "Demo_Batch/Trial_2"])
     parser.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "hipkin" / "benchmarks" / "pose2sim")
+    parser.add_argument("--param", action="append", default=[], help="MODEL:KEY=VALUE, e.g. blazepose-heavy:refine=0")
+    parser.add_argument("--refresh", action="store_true", help="recompute the 2D keypoints (after a model change)")
     args = parser.parse_args(argv)
+    set_params(args.param)
 
     import torch
 
     torch.set_num_threads(1)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     print(machine_line())
+    print("models: " + "; ".join(f"{m} = {stage} {params}" for m, (stage, params) in MODELS.items()))
     print("data: Pose2Sim 0.10.49 demo (BSD-3-Clause), 4 synchronised portrait cameras, Qualisys calibration")
     print("stages: detector yolov8 (yolo11n-pose) → tracker iou (select=moving) → 2D model; 1 thread")
     print("Demo_SinglePerson: the subject alone; Demo_Batch/Trial_2: a second person beside/behind the subject\n")
     wheel = wheel_path(args.wheel, args.cache)
     triangulator = Triangulator()
     timings: dict[str, float] = {}
-    trials = [load_trial(wheel, trial, args.cache, timings) for trial in args.trials]
+    trials = [load_trial(wheel, trial, args.cache, timings, args.refresh) for trial in args.trials]
     frames = sum(len(t.tracks[0]) * len(t.cameras) for t in trials)
 
     for trial in trials:
@@ -450,6 +497,8 @@ def main(argv: Sequence[str] | None = None) -> None:
         print("three views (pooled: all models' keypoints; own-ref: the model's), % of the subject's box height\n")
         print("\n".join(table(chosen, triangulator)))
 
+    for model, versions in COMPUTED_WITH.items():
+        print(f"{model} keypoints computed with {'; '.join(sorted(versions))}")
     print("\n2D model time (all views, all trials, first run; 1 thread):")
     for model, seconds in timings.items():
         print(f"  {model:20s} {seconds:7.1f} s  {1000 * seconds / frames:6.1f} ms/frame")
