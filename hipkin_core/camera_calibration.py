@@ -352,11 +352,14 @@ def parse_cameras(document: Mapping[str, Any], *, origin: str = "cameras") -> Ca
     return CameraRig(tuple(cameras), origin)
 
 
-def load_cameras(path: str | os.PathLike[str]) -> CameraRig:
+def load_cameras(
+    path: str | os.PathLike[str], *, image_sizes: Mapping[str, tuple[int, int]] | None = None
+) -> CameraRig:
     """Read a calibration TOML (Pose2Sim's format, see the module docstring), or a Qualisys
-    ``.qca.txt`` (:mod:`hipkin_core.qca_calibration`); errors name the file, the camera and the field."""
+    ``.qca.txt`` (:mod:`hipkin_core.qca_calibration`; its cameras fitted to ``image_sizes[name]``, the
+    decoded videos' width and height, where given); errors name the file, the camera and the field."""
     if is_qca(path):
-        return parse_cameras(read_qca(path), origin=str(path))
+        return parse_cameras(read_qca(path, image_sizes=image_sizes), origin=str(path))
     return parse_cameras(read_toml(path, what="camera calibration file"), origin=str(path))
 
 

@@ -710,6 +710,7 @@ def label_views(
     fill enabled by the preset or config is noted as not run."""
     from hipkin_core.camera_calibration import load_cameras
     from hipkin_core.multiview import MULTIVIEW_ROLES, MultiViewLabellingChain
+    from hipkin_core.qca_calibration import is_qca
     from hipkin_core.triangulation import Triangulator
     from hipkin_core.video import VideoFile
 
@@ -731,6 +732,10 @@ def label_views(
     except ValueError:
         raise ValidationError(f"--video-offsets {video_offsets!r}: expected comma-separated seconds") from None
     rig = load_cameras(calibration)
+    clips = [VideoFile(video, stride=stride, start_s=start, stop_s=stop) for video in videos]
+    if is_qca(calibration):  # a Qualisys file's cameras are fitted to the decoded videos' sizes
+        sizes = dict(zip(names or rig.names, (clip.image_size for clip in clips)))
+        rig = load_cameras(calibration, image_sizes=sizes)
     check_output_folder(out, force=force)
     dropped = [f"{role} {getattr(chosen, role).name}" for role in ("lifter", "pose3d") if getattr(chosen, role)]
     update: dict[str, Any] = {"lifter": None, "pose3d": None}
@@ -738,7 +743,6 @@ def label_views(
         update["angles"] = StageChoice(name="sagittal")
         dropped.append("angles sagittal-2d (sagittal on the triangulated 3D keypoints instead)")
     chosen = chosen.model_copy(update=update)
-    clips = [VideoFile(video, stride=stride, start_s=start, stop_s=stop) for video in videos]
     stages, notes = build_stage_entries(chosen, MULTIVIEW_ROLES, allow_random_weights=allow_random_weights)
     chain = MultiViewLabellingChain(
         batch_size=chosen.batch_size, leg_identity=chosen.leg_identity, triangulator=Triangulator(), **stages
