@@ -76,6 +76,37 @@ def test_heatmap_refinement_moves_a_landmark_to_its_confident_peak_and_leaves_un
     np.testing.assert_array_equal(refined[1:], xy[1:])  # unsure, and outside the heatmap
 
 
+def test_a_region_agrees_with_the_box_while_its_centre_is_inside_and_its_side_within_half_to_twice():
+    box = np.array([100.0, 100.0, 200.0, 400.0])
+    first = roi.region_of_box(box, 1.5)  # side 450
+    assert roi.agrees_with_box(roi.Region(150.0, 260.0, 450.0), first, box)
+    assert roi.agrees_with_box(roi.Region(199.0, 101.0, 230.0), first, box)
+    assert not roi.agrees_with_box(roi.Region(210.0, 260.0, 450.0), first, box)  # centre right of the box
+    assert not roi.agrees_with_box(roi.Region(150.0, 90.0, 450.0), first, box)  # centre above it
+    assert not roi.agrees_with_box(roi.Region(150.0, 260.0, 220.0), first, box)  # under half the side
+    assert not roi.agrees_with_box(roi.Region(150.0, 260.0, 910.0), first, box)  # over twice
+
+
+@pytest.mark.parametrize("rotation", [0.0, 0.4])
+def test_masking_blacks_the_input_outside_the_grown_box_and_keeps_it_inside(rotation):
+    image = np.full((400, 600, 3), 200, np.uint8)
+    region = roi.Region(300.0, 200.0, 300.0, rotation)
+    box = np.array([260.0, 100.0, 340.0, 300.0])
+    crop = roi.warp(image, region)
+    masked = roi.mask_outside(crop, region, box, 1.25)
+    assert masked.shape == crop.shape and masked.dtype == crop.dtype
+    to_frame = region.crop_to_frame()
+    rows, cols = np.mgrid[0:256:4, 0:256:4]
+    points = np.column_stack([cols.ravel() + 0.5, rows.ravel() + 0.5])
+    frame = points @ to_frame[:, :2].T + to_frame[:, 2]
+    inside = (np.abs(frame[:, 0] - 300) < 0.95 * 50) & (np.abs(frame[:, 1] - 200) < 0.95 * 125)
+    outside = (np.abs(frame[:, 0] - 300) > 1.05 * 50) | (np.abs(frame[:, 1] - 200) > 1.05 * 125)
+    values = masked[rows.ravel(), cols.ravel(), 0]
+    assert inside.any() and outside.any()
+    np.testing.assert_array_equal(values[inside], crop[rows.ravel(), cols.ravel(), 0][inside])
+    assert (values[outside] == 0).all()
+
+
 # ------------------------------------------------------------------------------------- the stages
 
 LITERT = importlib.util.find_spec("ai_edge_litert") is not None
@@ -141,9 +172,12 @@ def _bus_image() -> np.ndarray:
 BUS_PEOPLE = np.array([[48, 400, 244, 906], [223, 405, 344, 859]], dtype=float)
 
 
-@pytest.mark.parametrize("name", ["blazepose-lite", "blazepose-heavy"])
-def test_people_in_a_real_photo_get_their_joints_inside_their_boxes_in_a_body_order(name):
-    stage = _stage(name)
+@pytest.mark.parametrize(
+    ("name", "params"),
+    [("blazepose-lite", {}), ("blazepose-heavy", {}), ("blazepose-lite", {"mask_outside_box": 1.1})],
+)
+def test_people_in_a_real_photo_get_their_joints_inside_their_boxes_in_a_body_order(name, params):
+    stage = _stage(name, **params)
     keypoints = stage.estimate(_bus_image(), BUS_PEOPLE)
     assert keypoints.shape == (2, 17, 3)
     for box, person in zip(BUS_PEOPLE, keypoints):
@@ -180,6 +214,32 @@ def test_copies_reopen_the_interpreter_and_give_the_same_keypoints(lite):
     assert len(lite.content_sha256) == 64 and lite.content_sha256 != other.content_sha256
 
 
+class _ScriptedNetwork:
+    """A landmark network whose alignment points put the person's hips at ``hips`` (input pixels)."""
+
+    def __init__(self, hips: tuple[float, float]) -> None:
+        self.hips, self.inputs = hips, 0
+
+    def run(self, crop: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+        self.inputs += 1
+        raw = np.zeros((roi.NUM_OUTPUT_LANDMARKS, 5))
+        raw[:, :2] = 128.0
+        raw[roi.HIP_CENTRE, :2] = self.hips
+        raw[roi.BODY_CIRCLE, :2] = (self.hips[0], self.hips[1] - 256 / 2 / roi.ROI_GROWTH)  # the same side
+        return raw, 1.0, np.full((64, 64, roi.NUM_OUTPUT_LANDMARKS), -10.0)
+
+
+@pytest.mark.parametrize(("hips", "passes"), [((128.0, 128.0), 3), ((250.0, 128.0), 1)])
+def test_refinement_stops_when_the_networks_region_leaves_the_subjects_box(lite, hips, passes):
+    stage = copy.deepcopy(lite)
+    stage.refine = 2
+    network = _ScriptedNetwork(hips)
+    stage._network = network  # the real interpreter is checked elsewhere; here only the pass logic
+    box = np.array([200.0, 100.0, 300.0, 400.0])  # first region: side 450 on (250, 250)
+    assert stage.landmarks(np.zeros((500, 600, 3), np.uint8), box) is not None
+    assert network.inputs == passes  # hips at 250 px of 256 put the centre ≈ 200 px right of the box
+
+
 @pytest.mark.parametrize(
     ("params", "match"),
     [
@@ -187,6 +247,7 @@ def test_copies_reopen_the_interpreter_and_give_the_same_keypoints(lite):
         ({"refine": -1}, r"refine: expected an integer within \[0, 4\]"),
         ({"score": "likelihood"}, r"score: expected one of blend, visibility, presence"),
         ({"min_presence": True}, r"min_presence: expected a number"),
+        ({"mask_outside_box": 0.9}, r"mask_outside_box: expected a number within \[1.0, 4.0\]"),
     ],
 )
 def test_bad_parameters_are_refused_by_name(lite, params, match):

@@ -119,6 +119,28 @@ def refine_from_heatmaps(xy: np.ndarray, heatmaps: np.ndarray) -> np.ndarray:
     return out
 
 
+def agrees_with_box(region: Region, first: Region, box: np.ndarray) -> bool:
+    """Whether a region the network proposed still frames the tracker's subject: its centre (the hips)
+    inside ``box`` and its side within half to twice the box region's ``first``."""
+    x1, y1, x2, y2 = (float(v) for v in box)
+    inside = x1 <= region.cx <= x2 and y1 <= region.cy <= y2
+    return inside and 0.5 * first.side <= region.side <= 2.0 * first.side
+
+
+def mask_outside(crop: np.ndarray, region: Region, box: np.ndarray, grow: float) -> np.ndarray:
+    """``crop`` (the network input of ``region``) black outside ``box`` grown ``grow`` times about its centre."""
+    import cv2
+
+    x1, y1, x2, y2 = (float(v) for v in box)
+    cx, cy, hw, hh = (x1 + x2) / 2, (y1 + y2) / 2, grow * (x2 - x1) / 2, grow * (y2 - y1) / 2
+    corners = np.array([[cx - hw, cy - hh], [cx + hw, cy - hh], [cx + hw, cy + hh], [cx - hw, cy + hh]])
+    matrix = region.frame_to_crop()
+    inside = corners @ matrix[:, :2].T + matrix[:, 2]
+    mask = np.zeros(crop.shape[:2], np.uint8)
+    cv2.fillConvexPoly(mask, np.round(inside * 16).astype(np.int32), 1, lineType=cv2.LINE_8, shift=4)
+    return crop * mask[..., None].astype(crop.dtype)
+
+
 def to_frame(xy: np.ndarray, region: Region) -> np.ndarray:
     """Input pixels (L, 2) → frame pixels (L, 2)."""
     matrix = region.crop_to_frame()
@@ -127,6 +149,8 @@ def to_frame(xy: np.ndarray, region: Region) -> np.ndarray:
 
 __all__ = [
     "BODY_CIRCLE",
+    "agrees_with_box",
+    "mask_outside",
     "HIP_CENTRE",
     "INPUT_SIZE",
     "NUM_OUTPUT_LANDMARKS",

@@ -93,9 +93,11 @@ class BlazePoseLandmarks(Pose2D):
 
     ``weights``: a registered name or a ``.tflite`` path (default: ``blazepose-<variant>``). ``box_scale``:
     the first region's side over the box's longer side. ``refine``: passes on the network's own region
-    after the first (0: the box's region only). ``score``: ``blend``, ``visibility`` or ``presence``. ``min_presence``:
-    the pose flag under which a box gives no keypoints. ``threads``: the interpreter's threads (0: its
-    default)."""
+    after the first (0: the box's region only); a pass whose region leaves the box (its centre outside, or
+    its side under half or over twice the first) is not taken. ``score``: ``blend``, ``visibility`` or
+    ``presence``. ``min_presence``: the pose flag under which a box gives no keypoints.
+    ``mask_outside_box``: None, or a factor: the network sees black outside the box grown by it (so a
+    person beside the subject is not seen). ``threads``: the interpreter's threads (0: its default)."""
 
     output_layout = COCO17
     variant: ClassVar[str] = ""
@@ -108,6 +110,7 @@ class BlazePoseLandmarks(Pose2D):
         refine: int = 1,
         score: str = "blend",
         min_presence: float = 0.5,
+        mask_outside_box: float | None = None,
         threads: int = 1,
     ) -> None:
         name = type(self).__name__
@@ -118,6 +121,9 @@ class BlazePoseLandmarks(Pose2D):
             raise ValidationError(f"{name}.score: expected one of {', '.join(SCORES)}, found {score!r}")
         self.score = score
         self.min_presence = _number(name, "min_presence", min_presence, 0.0, 1.0)
+        self.mask_outside_box = (
+            None if mask_outside_box is None else _number(name, "mask_outside_box", mask_outside_box, 1.0, 4.0)
+        )
         self.threads = _count(name, "threads", threads, 0, 256)
         self._path = self._weights_file()
         self._network: LandmarkNetwork | None = self._open()  # the file's tensors checked now
@@ -166,15 +172,21 @@ class BlazePoseLandmarks(Pose2D):
         height, width = image.shape[:2]
         if not _seen(box, width, height):
             return None
-        region: roi.Region | None = roi.region_of_box(box, self.box_scale)
+        first = roi.region_of_box(box, self.box_scale)
+        region: roi.Region | None = first
         result = None
         for _ in range(self.refine + 1):
             if region is None:
                 break
-            raw, flag, heatmaps = self._net().run(roi.warp(image, region))
+            crop = roi.warp(image, region)
+            if self.mask_outside_box is not None:
+                crop = roi.mask_outside(crop, region, box, self.mask_outside_box)
+            raw, flag, heatmaps = self._net().run(crop)
             xy = roi.to_frame(roi.refine_from_heatmaps(raw[:, :2], heatmaps), region)
             result = (np.column_stack([xy, roi.sigmoid(raw[:, 3]), roi.sigmoid(raw[:, 4])]), flag)
             region = roi.region_of_alignment(xy[roi.HIP_CENTRE], xy[roi.BODY_CIRCLE])
+            if region is not None and not roi.agrees_with_box(region, first, box):
+                break  # the network's own region left the subject's box (another person?): keep this pass
         return result
 
     def estimate(self, image: np.ndarray, boxes: np.ndarray) -> np.ndarray:
