@@ -2,17 +2,22 @@
 
 Chains (built exactly as ``hipkin label`` builds them, :func:`hipkin_core.cli_label.build_chain`):
 
-  default        the offline default preset: yolov8 (shipped YOLO11n-pose weights) → iou → yolo-pose (flip
-                 test) → sagittal-2d → savgol
-  default-noflip the same without yolo-pose's flip test (what the flip costs)
+  default        the offline default preset: yolov8 (shipped YOLO11n-pose weights) → iou → blazepose-heavy
+                 (LiteRT; its fallback yolo-pose where the BlazePose files are absent) → sagittal-2d → savgol
   blazepose-heavy / blazepose-full
-                 the default preset with BlazePose GHUM heavy / full (LiteRT) as the 2D model
+                 the default preset with BlazePose GHUM heavy / full named explicitly (no fallback)
+  yolo-flip / default-noflip
+                 the default preset with yolo-pose (YOLO11n-pose, the fallback) with / without its flip test
   paper          ``--preset paper --allow-random-weights``: ViTPose-B with random weights (torch), and the
                  stand-ins the command runs where the paper's weights are absent here (yolov8n → the shipped
                  YOLO11n-pose, the official VideoPose3D → the shipped sim lifter; the lifter is 64 channels,
                  not the official 1024, so its share is smaller than the paper's would be)
   paper-onnx     the same with the ONNX stages: yolov8-onnx, vitpose-base-onnx (random weights, exported once
                  and cached before timing), videopose3d-onnx
+  paper-fullsize / paper-onnx-fullsize
+                 paper / paper-onnx with a lifter of the official size (1024 channels, receptive field 243,
+                 COCO-17 in; random weights written in the official checkpoint layout, and its verified ONNX
+                 export) instead of the 64-channel sim lifter: the lifter's real share of the paper chain
 
 Each run labels the first ``--frames`` frames of the video (no cache, so every model runs), then writes
 the outputs as the command does (CSV, .mot, provenance, plot; overlay unless ``--no-overlay``). The
@@ -20,7 +25,7 @@ split: time inside each stage's calls (detect_batch, track, estimate_batch, lift
 ``decode + glue`` = the driver's run minus those (video decoding, crops handled outside the models,
 checks), ``outputs`` = writing the files. Weights are random where named: speed does not depend on them.
 
-    python benchmarks/label.py [VIDEO] [--frames 60] [--chains default,default-noflip,blazepose-heavy,blazepose-full,paper,paper-onnx] [--no-overlay]
+    python benchmarks/label.py [VIDEO] [--frames 60] [--chains default,yolo-flip,...] [--no-overlay]
 """
 
 from __future__ import annotations
@@ -49,20 +54,60 @@ METHODS = {
 }
 CHAINS = {
     "default": ("default", {}),
-    "default-noflip": ("default", {}),
+    "yolo-flip": ("default", {"pose2d": "yolo-pose"}),
+    "default-noflip": ("default", {"pose2d": "yolo-pose"}),
     "blazepose-heavy": ("default", {"pose2d": "blazepose-heavy"}),
     "blazepose-full": ("default", {"pose2d": "blazepose-full"}),
     "paper": ("paper", {}),
     "paper-onnx": ("paper", {"detector": "yolov8-onnx", "pose2d": "vitpose-base-onnx", "lifter": "videopose3d-onnx"}),
+    "paper-fullsize": ("paper", {}),
+    "paper-onnx-fullsize": (
+        "paper",
+        {"detector": "yolov8-onnx", "pose2d": "vitpose-base-onnx", "lifter": "videopose3d-onnx"},
+    ),
 }
-ONNX_PARAMS = ["detector.weights=yolo11n-pose", "lifter.weights=videopose3d-sim", "pose2d.weights=random"]
-#: The default preset runs yolo-pose with its flip test; this chain measures what the flip costs.
-EXTRA_SETS = {"default-noflip": ["pose2d.flip_test=false"]}
+ONNX_STAND_INS = ["detector.weights=yolo11n-pose", "pose2d.weights=random"]
+#: yolo-pose named on the command line gets the preset's settings except the fallback's: set them here.
+EXTRA_SETS = {
+    "yolo-flip": ["pose2d.weights=yolo11n-pose", "pose2d.flip_test=true"],
+    "default-noflip": ["pose2d.weights=yolo11n-pose", "pose2d.flip_test=false"],
+}
+
+
+@functools.cache
+def fullsize_lifter() -> tuple[Path, Path]:
+    """A VideoPose3D of the official size with random weights, in the official checkpoint layout (the COCO
+    checkpoint's name, so it takes COCO-17), and its verified ONNX export (written once per run)."""
+    import torch
+
+    from hipkin_plugins.lifters.architecture import TemporalConfig
+    from hipkin_plugins.lifters.checkpoint import save_official
+    from hipkin_plugins.lifters.model import TemporalModel
+    from hipkin_plugins.lifters.onnx_export import export_lifter_onnx
+
+    torch.manual_seed(0)
+    model = TemporalModel(TemporalConfig(filter_widths=(3, 3, 3, 3, 3), channels=1024))
+    folder = Path(tempfile.mkdtemp(prefix="hipkin-bench-lifter-"))
+    checkpoint = save_official(folder / "pretrained_h36m_detectron_coco.bin", model.state_dict(), epoch=1)
+    return checkpoint, export_lifter_onnx(checkpoint, folder / "fullsize.onnx")
+
+
+def chain_sets(name: str) -> list[str]:
+    """The ``--set`` assignments of a benchmark chain (stand-in weights, the lifter of the official size)."""
+    sets = list(EXTRA_SETS.get(name, []))
+    if name.startswith("paper-onnx"):
+        sets += ONNX_STAND_INS
+    if name == "paper-onnx":
+        sets.append("lifter.weights=videopose3d-sim")
+    if name.endswith("-fullsize"):
+        checkpoint, onnx = fullsize_lifter()
+        sets.append(f"lifter.weights={onnx if 'onnx' in name else checkpoint}")
+    return sets
 
 
 def timed_chain(name: str, frames: int, fps: float):
     preset, names = CHAINS[name]
-    sets = (ONNX_PARAMS if name == "paper-onnx" else []) + EXTRA_SETS.get(name, [])
+    sets = chain_sets(name)
     config = build_config(preset, None, {role: names.get(role) for role in METHODS} | {"pose3d": None}, sets)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -97,7 +142,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("video", nargs="?", type=Path, default=SAMPLE)
     parser.add_argument("--frames", type=int, default=60)
-    parser.add_argument("--chains", default="default,default-noflip,blazepose-heavy,blazepose-full,paper,paper-onnx")
+    parser.add_argument("--chains", default=",".join(CHAINS))
     parser.add_argument("--no-overlay", action="store_true")
     args = parser.parse_args()
     print(machine_line())
