@@ -61,12 +61,13 @@ console = Console()
 #: Roles a chain can go without; ``--lifter none`` etc.
 OPTIONAL_ROLES = ("pose2d", "lifter", "pose3d", "filter")
 
-#: The library's offline default, chosen by measurement on the sample clip (docs/label.md): the
-#: shipped YOLO11n-pose weights detect and estimate 2D keypoints; sagittal-2d angles on a side view
-#: (the sim lifter + paper-3d gave knee peaks of about 15 deg there, not walking-like); the 2D
-#: model's leg swaps undone by continuity; Savitzky-Golay over 0.3 s, order 4: -3 dB at about 6 Hz
-#: (9 samples at 30 fps), the usual cutoff for gait kinematics (the butterworth stage's default too),
-#: where the filter's own default 0.2 s (7 samples at 30 fps, -3 dB at about 8.4 Hz) hardly smooths.
+#: The library's offline default, chosen by measurement (docs/label.md): the shipped YOLO11n-pose
+#: weights detect; BlazePose GHUM heavy estimates 2D keypoints (its fallback YOLO11n-pose); sagittal-2d
+#: angles on a side view (the sim lifter + paper-3d gave knee peaks of about 15 deg there, not
+#: walking-like); the 2D model's leg swaps undone by continuity; Savitzky-Golay of order 4 over the
+#: longest window that keeps a -3 dB cutoff of 6 Hz at the video's rate (9 samples at 30 fps, 17 at
+#: 60), the usual cutoff for gait kinematics (the butterworth stage's default too), where the filter's
+#: own default 0.2 s (7 samples at 30 fps, -3 dB at about 8.4 Hz) hardly smooths.
 DEFAULT_PRESET: dict[str, Any] = {
     "detector": {"name": "yolov8", "params": {"weights": "yolo11n-pose"}},
     "tracker": {"name": "iou", "params": {"select": "moving"}},
@@ -78,7 +79,7 @@ DEFAULT_PRESET: dict[str, Any] = {
         "fallback": {"name": "yolo-pose", "params": {"weights": "yolo11n-pose", "flip_test": True}},
     },
     "angles": "sagittal-2d",
-    "filter": {"name": "savgol", "params": {"window_s": 0.3}},
+    "filter": {"name": "savgol", "params": {"target_cutoff_hz": 6.0}},
     "batch_size": 8,
     "leg_identity": "continuity",
 }
@@ -497,12 +498,17 @@ def build_config(
             base[role] = None
         else:
             base[role] = {"name": name, "params": {}}
+    set_by_user: set[tuple[str, str]] = set()
     for item in sets:
         role, key, value = _parse_set(item)
         if base.get(role) is None:
             raise ValidationError(f"--set {item}: the chain has no {role} stage")
-        base[role] = {**base[role], "params": {**base[role]["params"], key: value}}
+        replaced = _alternatives(role, base[role]["name"], key) - {k for r, k in set_by_user if r == role}
+        params = {k: v for k, v in base[role]["params"].items() if k not in replaced}
+        base[role] = {**base[role], "params": {**params, key: value}}
+        origins = {where: origin for where, origin in origins.items() if where[0] != role or where[1] not in replaced}
         origins[(role, key)] = f"--set {item}"
+        set_by_user.add((role, key))
     _check_param_names(base, origins)
     if base.get("filter") is None:
         base["filter"] = False
@@ -518,6 +524,20 @@ def build_config(
         return LabellingConfig.model_validate(base)
     except PydanticValidationError as error:
         raise ValidationError(pydantic_message("the labelling chain", error)) from None
+
+
+def _alternatives(role: str, name: str, key: str) -> set[str]:
+    """The parameters of the stage that say what ``key`` says another way
+    (:attr:`~hipkin_core.stages.Stage.exclusive_params`): a ``--set`` of ``key`` replaces them."""
+    from hipkin_core.errors import PluginLoadError
+    from hipkin_core.plugins import get_registry
+
+    try:
+        factory = _spec(get_registry(), StageKind(role), role, name).load_factory()
+    except (PluginLoadError, ValidationError):
+        return set()  # an unknown stage or one that cannot load is reported when the chain is built
+    groups = getattr(factory, "exclusive_params", ())
+    return {other for group in groups if key in group for other in group if other != key}
 
 
 def _check_param_names(base: dict[str, Any], origins: dict[tuple[str, str], str]) -> None:

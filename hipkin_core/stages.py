@@ -149,6 +149,10 @@ class Stage(ABC):
     """
 
     stage: ClassVar[StageKind]
+    #: Groups of parameters that say one thing several ways (a filter window in seconds, in samples or by
+    #: its cutoff), of which a stage takes one: where a preset gave one and the user sets another, the
+    #: command line drops the preset's (``hipkin label --set``).
+    exclusive_params: ClassVar[tuple[frozenset[str], ...]] = ()
 
     @property
     @abstractmethod

@@ -8,13 +8,15 @@ from __future__ import annotations
 import csv
 import importlib.util
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from hipkin_core import cli, plugins
-from hipkin_core.plugins import Registry
+from hipkin_core.errors import ValidationError
+from hipkin_core.plugins import Registry, get_registry
 from hipkin_core.weights import WEIGHTS_DIR_ENV
 from tests.fake_vision import walking_video
 
@@ -175,6 +177,33 @@ def test_a_toml_config_and_set_parameters(walk, tmp_path, capsys):
     roles = {s["role"]: s for s in provenance["stages"]}
     assert set(roles) == {"detector", "tracker", "pose2d", "angles"} and provenance["config"] == str(config)
     assert roles["tracker"]["params"]["select"] == "moving"
+
+
+def test_a_set_filter_window_replaces_the_presets_window_by_cutoff():
+    from hipkin_core.cli_label import build_config
+
+    assert build_config("default", None, {}, []).filter.params == {"target_cutoff_hz": 6.0}
+    assert build_config("default", None, {}, ["filter.window_s=0.2"]).filter.params == {"window_s": 0.2}
+    assert build_config("paper", None, {}, ["filter.target_cutoff_hz=8"]).filter.params == {
+        "polyorder": 4,
+        "target_cutoff_hz": 8,
+    }
+    both = build_config("default", None, {}, ["filter.window_s=0.2", "filter.window=9"]).filter.params
+    assert both == {"window_s": 0.2, "window": 9}  # both the user's: the stage refuses them, naming both
+    with pytest.raises(ValidationError, match=r"give one of window_s .* found window_s=0.2, window=9"):
+        get_registry().get("filter", "savgol", **both)
+
+
+@pytest.mark.parametrize("rate", [25.0, 30.0, 50.0, 60.0, 120.0])
+def test_the_default_presets_filter_keeps_6_hz_without_warning_at_common_frame_rates(rate):
+    from hipkin_core.cli_label import DEFAULT_PRESET
+
+    choice = DEFAULT_PRESET["filter"]
+    savgol = get_registry().get("filter", choice["name"], **choice["params"])
+    assert savgol.cutoff_hz(rate) >= 6.0 and 0.24 <= savgol.window_samples(rate) / rate <= 0.3
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        savgol.filter_array(np.zeros((60, 1)), np.arange(60) / rate)
 
 
 @pytest.mark.parametrize(

@@ -6,11 +6,11 @@ so that file stays fast.
 
 The chain: the default preset — yolov8 (YOLO11n-pose weights) → iou → BlazePose GHUM heavy
 (``blazepose-heavy``, LiteRT) → leg identity by continuity → sagittal-2d → the hidden-leg fill at
-crossings → savgol over 0.3 s. Where the BlazePose files are not on this machine (``make install``
-takes them from the npm package that ships them) the preset falls back to yolo-pose with YOLO11n-pose
-and the flip test, and says so; the tests then check that chain against its own measured numbers. The
-suite points the weights cache at an empty folder (tests/conftest.py), so the run here is given the
-user's cache back (found when this module is imported).
+crossings → savgol keeping 6 Hz (0.3 s at the clip's 30 fps). Where the BlazePose files are not on this
+machine (``make install`` takes them from the npm package that ships them) the preset falls back to
+yolo-pose with YOLO11n-pose and the flip test, and says so; the tests then check that chain against its
+own measured numbers. The suite points the weights cache at an empty folder (tests/conftest.py), so the
+run here is given the user's cache back (found when this module is imported).
 
 The walking criteria of issue 13 (knee peaks of 40–75 deg per stride, left/right alternation near
 half a cycle apart, no frame-to-frame jump over 15 deg after filtering) are asserted as they are, over
@@ -147,7 +147,7 @@ def test_the_default_chain_runs_offline_and_writes_every_output(labelled):
     far_leg = provenance["far_leg"]  # the hidden-leg fill: a side view of a walk, the right leg far
     assert far_leg["far_side"] == "right" and 1.0 < far_leg["stride_s"] < 1.4
     params = {s["role"]: s["params"] for s in provenance["stages"]}
-    assert params["filter"]["window_s"] == 0.3
+    assert params["filter"]["target_cutoff_hz"] == 6.0
     assert all(len(w["sha256"]) == 64 for w in provenance["weights"])
     assert len(rows) == 230 and sum(r["subject"] == "detected" for r in rows) >= 150
     assert cv2.VideoCapture(str(out / "overlay.mp4")).get(cv2.CAP_PROP_FRAME_COUNT) == 230

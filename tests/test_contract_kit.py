@@ -42,7 +42,7 @@ def _exported_tcn() -> dict:
 
 
 BUILTIN_CONFIGS = {
-    ("filter", "savgol"): [{}, {"window": 9, "polyorder": 2, "min_cutoff_hz": 0.0}],
+    ("filter", "savgol"): [{}, {"window": 9, "polyorder": 2, "min_cutoff_hz": 0.0}, {"target_cutoff_hz": 6.0}],
     ("filter", "butterworth"): [{}, {"cutoff_hz": 4.0, "order": 4}],
     ("angles", "sagittal"): [{}, {"axis_window_s": 1.0}],
     ("angles", "paper-3d"): [{}],

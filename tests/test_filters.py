@@ -12,7 +12,7 @@ from hipkin_core.errors import ValidationError
 from hipkin_core.gaps import finite_runs
 from hipkin_plugins.filters import register_stages
 from hipkin_plugins.filters.butterworth import ButterworthFilter
-from hipkin_plugins.filters.savgol import SavitzkyGolayFilter
+from hipkin_plugins.filters.savgol import SavitzkyGolayFilter, savgol_cutoff_hz
 
 STRIDE_S = 1.1
 STRIDES = 8
@@ -86,10 +86,47 @@ def test_default_window_and_cutoff_at_common_rates(rate: float, window: int) -> 
         f.filter_array(np.zeros((50, 1)), times)
 
 
+@pytest.mark.parametrize(
+    ("rate", "window"), [(24.0, 7), (25.0, 7), (30.0, 9), (50.0, 13), (60.0, 17), (100.0, 27), (120.0, 33)]
+)
+def test_a_window_by_cutoff_is_the_longest_that_keeps_it_at_any_rate(rate: float, window: int) -> None:
+    f = SavitzkyGolayFilter(target_cutoff_hz=6.0)
+    assert f.window_samples(rate) == window and f.window_s is None
+    assert 6.0 <= f.cutoff_hz(rate) and savgol_cutoff_hz(window + 2, 4, rate) < 6.0
+    times, clean, noisy = gait(rate)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # never the flattening warning: the cutoff is kept
+        out = f.filter_array(noisy[:, None], times)[:, 0]
+    assert np.abs(swing_peaks(times, out) - swing_peaks(times, clean)).max() < 3.0
+    assert np.std(out - clean) < 0.85 * np.std(noisy - clean)  # 7 samples at 24-25 Hz: the least smoothing
+    assert SavitzkyGolayFilter(**f.get_params()).window_samples(rate) == window
+
+
+def test_a_cutoff_above_what_any_window_keeps_gives_the_shortest_window() -> None:
+    assert SavitzkyGolayFilter(target_cutoff_hz=14.9, polyorder=2).window_samples(30.0) == 3
+
+
+@pytest.mark.parametrize(
+    "params",
+    [{"window_s": 0.3, "target_cutoff_hz": 6.0}, {"window": 9, "target_cutoff_hz": 6.0}, {"window_s": None}],
+)
+def test_one_of_window_s_window_and_cutoff_hz(params: dict) -> None:
+    with pytest.raises(
+        ValidationError, match=r"give one of window_s \(seconds\), window \(samples\) or target_cutoff_hz"
+    ):
+        SavitzkyGolayFilter(**params)
+
+
 def test_paper_preset_warns_and_flattens_the_peak_at_30fps() -> None:
     times, clean, noisy = gait(30.0)
     f = SavitzkyGolayFilter.paper()
-    assert f.get_params() == {"window_s": 1.0, "window": None, "polyorder": 4, "min_cutoff_hz": 6.0}
+    assert f.get_params() == {
+        "window_s": 1.0,
+        "window": None,
+        "polyorder": 4,
+        "min_cutoff_hz": 6.0,
+        "target_cutoff_hz": None,
+    }
     assert f.window_samples(30.0) == 31 and f.window_samples(50.0) == 51
     assert f.cutoff_hz(30.0) < 2.0
     with pytest.warns(UserWarning, match=r"31 samples .*30 Hz.*-3 dB cutoff of 1\.6\d Hz.*flatten"):
@@ -262,8 +299,8 @@ def test_butterworth_cutoff_above_nyquist_names_both() -> None:
 @pytest.mark.parametrize(
     "factory, kwargs, message",
     [
-        (SavitzkyGolayFilter, {"window_s": 0.2, "window": 11}, "not both"),
-        (SavitzkyGolayFilter, {"window_s": None}, "both are None"),
+        (SavitzkyGolayFilter, {"window_s": 0.2, "window": 11}, "give one of window_s"),
+        (SavitzkyGolayFilter, {"window_s": None}, "found none of them"),
         (SavitzkyGolayFilter, {"window_s": -0.1}, "window_s must be finite and > 0"),
         (SavitzkyGolayFilter, {"window": 5, "polyorder": 5}, "window=5 samples must exceed polyorder=5"),
         (SavitzkyGolayFilter, {"window": 11.0}, "window must be an integer"),

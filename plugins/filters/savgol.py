@@ -2,9 +2,12 @@
 
 Conventions
 -----------
-* The window is set in seconds (``window_s``) or in samples (``window``), never both. In samples it
-  is ``round(window_s * rate)``, where the rate comes from the median time step (see
-  :mod:`hipkin_core.gaps`: data must be uniformly sampled, NaN gaps are respected).
+* The window is set in seconds (``window_s``), in samples (``window``) or by the cutoff it must keep
+  (``target_cutoff_hz``), one of the three. In samples it is ``round(window_s * rate)``, where the rate comes
+  from the median time step (see :mod:`hipkin_core.gaps`: data must be uniformly sampled, NaN gaps are
+  respected). With ``target_cutoff_hz`` it is the longest odd window whose -3 dB cutoff at the data's
+  rate is at least ``target_cutoff_hz``: the same smoothing in Hz at any frame rate (6 Hz: 9 samples at 30 Hz, 13 at
+  50, 17 at 60, 27 at 100), where a window in seconds gives a cutoff that moves with the rounding.
 * An even window is rounded up to the next odd one: scipy's even-window filter is centred half a
   sample off, which would shift the output in time. An explicitly given even ``window`` warns.
 * The window is never narrower than the smallest odd length above ``polyorder`` (a window of
@@ -83,6 +86,16 @@ def savgol_cutoff_hz(window: int, polyorder: int, rate_hz: float) -> float:
     return float(brentq(excess, freqs[i - 1], freqs[i], xtol=1e-9))
 
 
+def window_for_cutoff(cutoff_hz: float, polyorder: int, rate_hz: float) -> int:
+    """The longest odd window (above ``polyorder``) whose -3 dB cutoff at ``rate_hz`` is at least
+    ``cutoff_hz``; the shortest such window when none keeps it (e.g. a cutoff above the Nyquist)."""
+    window = _min_window(polyorder)
+    longest = max(window, int(rate_hz * 10))  # a 10 s window: far below any gait cutoff
+    while window + 2 <= longest and savgol_cutoff_hz(window + 2, polyorder, rate_hz) >= cutoff_hz:
+        window += 2
+    return window
+
+
 class SavitzkyGolayFilter(Filter):
     """Zero-phase Savitzky-Golay smoother of angles or keypoint tracks.
 
@@ -92,11 +105,16 @@ class SavitzkyGolayFilter(Filter):
         Window length in seconds (default 0.2 s). Mutually exclusive with ``window``.
     window:
         Window length in samples. An even value is rounded up to the next odd one, with a warning.
+    target_cutoff_hz:
+        The -3 dB cutoff the window must keep: the longest odd window whose cutoff at the data's rate
+        is at least this. One of ``window_s``, ``window`` and ``target_cutoff_hz``.
     polyorder:
         Order of the local polynomial (default 4).
     min_cutoff_hz:
         Warn when the -3 dB cutoff at the data's rate is below this (default 6 Hz; 0 disables).
     """
+
+    exclusive_params = (frozenset({"window_s", "window", "target_cutoff_hz"}),)
 
     def __init__(
         self,
@@ -105,17 +123,22 @@ class SavitzkyGolayFilter(Filter):
         window: int | None = None,
         polyorder: int = 4,
         min_cutoff_hz: float = 6.0,
+        target_cutoff_hz: float | None = None,
     ) -> None:
         owner = type(self).__name__
-        if window is not None and window_s is DEFAULT_WINDOW_S:
+        if (window is not None or target_cutoff_hz is not None) and window_s is DEFAULT_WINDOW_S:
             window_s = None
-        if window is not None and window_s is not None:
+        given = {
+            k: v
+            for k, v in (("window_s", window_s), ("window", window), ("target_cutoff_hz", target_cutoff_hz))
+            if v is not None
+        }
+        if len(given) != 1:
+            found = ", ".join(f"{k}={v!r}" for k, v in given.items()) or "none of them"
             raise ValidationError(
-                f"{owner}: give window_s (seconds) or window (samples), not both; found window_s={window_s!r}, "
-                f"window={window!r}"
+                f"{owner}: give one of window_s (seconds), window (samples) or target_cutoff_hz (the -3 dB "
+                f"cutoff to keep); found {found}"
             )
-        if window is None and window_s is None:
-            raise ValidationError(f"{owner}: give window_s (seconds) or window (samples); both are None")
         self.polyorder = check_int(owner, "polyorder", polyorder, minimum=0)
         self.window_s = None if window_s is None else check_number(owner, "window_s", window_s)
         self.window = None if window is None else check_int(owner, "window", window, minimum=1)
@@ -130,6 +153,9 @@ class SavitzkyGolayFilter(Filter):
                     stacklevel=2,
                 )
         self.min_cutoff_hz = check_number(owner, "min_cutoff_hz", min_cutoff_hz, inclusive=True)
+        self.target_cutoff_hz = (
+            None if target_cutoff_hz is None else check_number(owner, "target_cutoff_hz", target_cutoff_hz)
+        )
 
     @classmethod
     def paper(cls, **overrides: Any) -> SavitzkyGolayFilter:
@@ -149,11 +175,14 @@ class SavitzkyGolayFilter(Filter):
             "window": self.window,
             "polyorder": self.polyorder,
             "min_cutoff_hz": self.min_cutoff_hz,
+            "target_cutoff_hz": self.target_cutoff_hz,
         }
 
     def window_samples(self, rate_hz: float) -> int:
         """Odd window length in samples used at ``rate_hz``."""
         rate = check_number(type(self).__name__, "rate_hz", rate_hz)
+        if self.target_cutoff_hz is not None:
+            return window_for_cutoff(self.target_cutoff_hz, self.polyorder, float(rate))
         if self.window is not None:
             n = self.window
         else:
