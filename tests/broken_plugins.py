@@ -62,6 +62,10 @@ class PassThroughFilter(ButterworthFilter):
         return np.array(values)
 
 
+class MisnamedExclusiveFilter(ButterworthFilter):
+    exclusive_params = (frozenset({"cutoff_hz", "window_s"}),)  # window_s: not a Butterworth parameter
+
+
 # ---------------------------------------------------------------------------------------------- angles
 
 
@@ -501,6 +505,7 @@ BROKEN = [
     (GapFillingFilter(), "check_filter_nan_gaps", ()),
     (OffsetFilter(), "check_filter_keeps_constants", ()),
     (PassThroughFilter(), "check_filter_reduces_noise", ()),
+    (MisnamedExclusiveFilter(), "check_exclusive_params", ()),
     (WrongColumnsAngles(), "check_angles_output", ("check_angles_recover_sagittal_motion",)),
     (WrongSignAngles(), "check_angles_recover_sagittal_motion", ()),
     (AnyInputAngles(), "check_angles_rejects_other_inputs", ()),
