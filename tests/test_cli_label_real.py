@@ -143,6 +143,7 @@ def test_the_default_chain_runs_offline_and_writes_every_output(labelled):
     else:
         assert substituted == []
     assert provenance["meaningful"] is True
+    assert not [w for w in provenance["warnings"] if "does not look side-on" in w]  # a side view: no ViewAngleWarning
     assert provenance["leg_identity"]["method"] == "continuity"
     far_leg = provenance["far_leg"]  # the hidden-leg fill: a side view of a walk, the right leg far
     assert far_leg["far_side"] == "right" and 1.0 < far_leg["stride_s"] < 1.4

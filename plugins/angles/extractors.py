@@ -29,6 +29,7 @@ on a standing trial (:meth:`with_standing_offsets`): its per-angle medians are t
 
 from __future__ import annotations
 
+import warnings
 from abc import abstractmethod
 from collections.abc import Sequence
 from typing import Any, ClassVar, TypeVar
@@ -48,6 +49,7 @@ from hipkin_core.geometry import (
     unsigned_angle,
 )
 from hipkin_core.stages import HIP_KNEE_JOINTS, AngleExtractor
+from hipkin_plugins.angles.view_check import ViewAngleWarning, view_cue
 
 _OUT_OF_PLANE = np.array([0.0, 0.0, 1.0])  # image-plane normal: the subject's right in a side view
 _SIGN_EPS_DEG = 1e-6
@@ -217,6 +219,17 @@ class Sagittal2DAngles(_KeypointAngles):
         return "left" if finite.size and float(np.median(finite)) < 0 else "right"
 
     def _raw(self, keypoints: Keypoints2D) -> np.ndarray:
+        cue = view_cue(keypoints, self.min_score)
+        if cue.side_on is False:
+            warnings.warn(
+                f"sagittal-2d: the view does not look side-on ({cue.describe()}; about "
+                f"{cue.degrees_from_side_on:.0f}° from side-on): the image plane is not the sagittal plane, so "
+                "these hip and knee angles are projections (on the simulator the view alone adds about 3° at 30° "
+                "from side-on, 6° at 45°; benchmarks/view_angle.py). A side view, a lifter (--lifter) or a second "
+                "camera (--calibration) measures them",
+                ViewAngleWarning,
+                stacklevel=3,
+            )
         direction = 1.0 if self.resolve_facing(keypoints) == "right" else -1.0
         parts = segments(self._points(keypoints, direction), keypoints.layout)
         return sagittal_angles(parts, np.broadcast_to(_OUT_OF_PLANE, parts.trunk.shape))
