@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_line  # noqa: E402
 
 from hipkin_core.plugins import get_registry  # noqa: E402
-from hipkin_plugins.angles.view_check import view_cue  # noqa: E402
+from hipkin_plugins.angles.view_check import ViewAngleWarning, view_cue  # noqa: E402
 from hipkin_plugins.sensors.simulator.cameras import (  # noqa: E402
     DEFAULT_CAMERA_HEIGHT_M,
     DEFAULT_DISTANCE_M,
@@ -56,6 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     print(machine_line())
     print(f"trials: {args.seeds} seeds × AB/SK, {args.duration:g} s at 1 m/s, {FPS:g} fps; camera 3.5 m, 1 m high")
+    warnings.simplefilter("ignore", ViewAngleWarning)  # expected: the views turn away from side-on
     registry = get_registry()
     sagittal, sagittal_2d = registry.get("angles", "sagittal"), registry.get("angles", "sagittal-2d")
     rows: dict[float, dict[str, list[float]]] = {a: {"exact": [], "noisy": [], "cue": []} for a in AZIMUTHS_DEG}

@@ -225,8 +225,8 @@ class Sagittal2DAngles(_KeypointAngles):
                 f"sagittal-2d: the view does not look side-on ({cue.describe()}; about "
                 f"{cue.degrees_from_side_on:.0f}° from side-on): the image plane is not the sagittal plane, so "
                 "these hip and knee angles are projections (on the simulator the view alone adds about 3° at 30° "
-                "from side-on, 6° at 45°; benchmarks/view_angle.py). A side view, a lifter (--lifter) or a second "
-                "camera (--calibration) measures them",
+                "from side-on, 6° at 45°; benchmarks/view_angle.py). A side view, a lifter (hipkin label --lifter "
+                "videopose3d --angles sagittal) or a second camera (--calibration) measures them",
                 ViewAngleWarning,
                 stacklevel=3,
             )
