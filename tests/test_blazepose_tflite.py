@@ -144,7 +144,12 @@ from hipkin_core.testing import parametrize_with_checks  # noqa: E402
 
 if LITERT and FILES["blazepose-lite"] is not None:
 
-    @parametrize_with_checks([get_registry().get("pose2d", "blazepose-lite", weights=str(FILES["blazepose-lite"]))])
+    @parametrize_with_checks(
+        [
+            get_registry().get("pose2d", "blazepose-lite", weights=str(FILES["blazepose-lite"]), **params)
+            for params in ({}, {"mask_outside_box": 1.25, "refine": 0})
+        ]
+    )
     def test_blazepose_keeps_the_pose2d_contract(plugin, check):
         check(plugin)
 
