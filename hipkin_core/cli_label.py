@@ -1014,7 +1014,8 @@ def write_outputs(
         write_overlay(clip, labels, folder / "overlay.mp4", progress=progress)
         written.append("overlay.mp4")
     try:
-        plot_angles(labels, folder / "angles.png", title=Path(clip.source).name)
+        threshold = summary["rule"]["threshold"] if summary else None
+        plot_angles(labels, folder / "angles.png", title=Path(clip.source).name, confidence=extra, threshold=threshold)
         written.append("angles.png")
     except HipkinError as error:  # matplotlib absent
         console.print(f"[yellow]angles.png skipped: {escape(str(error))}[/]")
@@ -1034,19 +1035,47 @@ def _write_csv(path: Path, labels: Any, extra: dict[str, np.ndarray]) -> None:
             writer.writerow([f"{t:.4f}", *shown, *(f"{c[row]:.3f}" for c in extra.values()), state[row]])
 
 
-def plot_angles(labels: Any, path: Path, *, title: str) -> Path:
-    """The filtered angles (lines) over the unfiltered ones (dots), hips above knees."""
+def split_by_confidence(values: np.ndarray, scores: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """``values`` as two lines: the samples at or above ``threshold`` (NaN elsewhere), and those below it
+    with one neighbour each side (so the two lines join)."""
+    low = scores < threshold
+    near_low = np.convolve(low, np.ones(3), mode="same") > 0
+    return np.where(low, np.nan, values), np.where(near_low, values, np.nan)
+
+
+def plot_angles(
+    labels: Any,
+    path: Path,
+    *,
+    title: str,
+    confidence: dict[str, np.ndarray] | None = None,
+    threshold: float | None = None,
+) -> Path:
+    """The filtered angles (lines) over the unfiltered ones (dots), hips above knees. With ``confidence``
+    (``<angle>_confidence`` columns) and ``threshold``, the samples below it (those a training session
+    masks) are drawn thin and dotted instead of solid, so a reader sees which stretches are not trusted."""
     from hipkin_core.plots import _pyplot
 
     plt = _pyplot()
     figure, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+    marked = False
     for column_index, column in enumerate(labels.angles.columns):
         axis = axes[0] if "hip" in column else axes[1]
         colour = "tab:blue" if column.startswith("left") else "tab:red"
         axis.plot(
             labels.unfiltered.times, labels.unfiltered.values[:, column_index], ".", ms=2, color=colour, alpha=0.4
         )
-        axis.plot(labels.angles.times, labels.angles.values[:, column_index], color=colour, label=column)
+        values = np.asarray(labels.angles.values[:, column_index], dtype=float)
+        scores = (confidence or {}).get(f"{column}_confidence")
+        if scores is None or threshold is None:
+            axis.plot(labels.angles.times, values, color=colour, label=column)
+            continue
+        trusted, untrusted = split_by_confidence(values, np.asarray(scores), threshold)
+        axis.plot(labels.angles.times, trusted, color=colour, label=column)
+        axis.plot(labels.angles.times, untrusted, ":", lw=1, color=colour, alpha=0.7)
+        marked = marked or bool(np.isfinite(untrusted).any())
+    if marked:
+        axes[1].plot([], [], ":", color="grey", label=f"label confidence < {threshold:g} (not trusted)")
     for axis, name in zip(axes, ("hip flexion (deg)", "knee flexion (deg)")):
         axis.set_ylabel(name)
         axis.grid(alpha=0.3)

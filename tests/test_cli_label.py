@@ -389,3 +389,14 @@ def test_the_far_leg_fill_comes_from_the_preset_the_config_or_the_flag_and_reach
     code, text = run([video, video, "--out", tmp_path / "views", *TOYS, "--far-leg", "on"], capsys)
     assert code == 1 and "--far-leg on: the hidden-leg fill is for one side view" in text, text
     assert not (tmp_path / "views").exists()
+
+
+def test_the_plot_draws_untrusted_samples_apart_joined_to_the_trusted_line():
+    from hipkin_core.cli_label import split_by_confidence
+
+    values = np.arange(8.0)
+    scores = np.array([0.9, 0.9, 0.1, 0.1, 0.9, 0.9, 0.9, 0.05])
+    trusted, untrusted = split_by_confidence(values, scores, 0.2)
+    np.testing.assert_array_equal(np.isnan(trusted), scores < 0.2)
+    np.testing.assert_array_equal(np.flatnonzero(np.isfinite(untrusted)), [1, 2, 3, 4, 6, 7])
+    assert np.isfinite(split_by_confidence(values, np.ones(8), 0.2)[1]).sum() == 0
