@@ -31,7 +31,9 @@ checks), ``outputs`` = writing the files. Weights are random where named: speed 
 from __future__ import annotations
 
 import argparse
+import atexit
 import functools
+import shutil
 import tempfile
 import time
 import warnings
@@ -88,6 +90,7 @@ def fullsize_lifter() -> tuple[Path, Path]:
     torch.manual_seed(0)
     model = TemporalModel(TemporalConfig(filter_widths=(3, 3, 3, 3, 3), channels=1024))
     folder = Path(tempfile.mkdtemp(prefix="hipkin-bench-lifter-"))
+    atexit.register(shutil.rmtree, folder, ignore_errors=True)
     checkpoint = save_official(folder / "pretrained_h36m_detectron_coco.bin", model.state_dict(), epoch=1)
     return checkpoint, export_lifter_onnx(checkpoint, folder / "fullsize.onnx")
 

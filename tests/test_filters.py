@@ -102,8 +102,41 @@ def test_a_window_by_cutoff_is_the_longest_that_keeps_it_at_any_rate(rate: float
     assert SavitzkyGolayFilter(**f.get_params()).window_samples(rate) == window
 
 
-def test_a_cutoff_above_what_any_window_keeps_gives_the_shortest_window() -> None:
-    assert SavitzkyGolayFilter(target_cutoff_hz=14.9, polyorder=2).window_samples(30.0) == 3
+@pytest.mark.parametrize(
+    ("target", "rate", "polyorder", "window"), [(14.9, 30.0, 2, 5), (6.0, 20.0, 4, 7), (10.0, 30.0, 4, 7)]
+)
+def test_a_cutoff_no_window_keeps_gives_the_shortest_that_smooths_and_says_so(target, rate, polyorder, window) -> None:
+    f = SavitzkyGolayFilter(target_cutoff_hz=target, polyorder=polyorder)
+    with pytest.warns(UserWarning, match=rf"no window keeps target_cutoff_hz={target:g} Hz .* {window} samples, keeps"):
+        assert f.window_samples(rate) == window
+    times, clean, noisy = gait(rate)
+    with pytest.warns(UserWarning, match="no window keeps") as caught:
+        out = f.filter_array(noisy[:, None], times)[:, 0]
+    assert len(caught) == 1  # not the flattening warning as well
+    assert not np.allclose(out, noisy)  # it smooths: polyorder + 1 samples would pass the data through
+
+
+def test_windows_stay_where_the_coefficients_are_sound() -> None:
+    times = uniform_times(6000, 1000.0)
+    signal = 10.0 + np.sin(2 * np.pi * 0.2 * times)
+    low = SavitzkyGolayFilter(target_cutoff_hz=0.5, min_cutoff_hz=0.0)
+    assert low.window_samples(1000.0) <= 2001
+    out = low.filter_array(signal[:, None], times)[:, 0]
+    assert np.abs(out - signal).max() < 0.05  # a 0.2 Hz wave kept, not zeroed
+    with pytest.raises(ValidationError, match=r"window=3001 samples; expected at most 2001"):
+        SavitzkyGolayFilter(window=3001)
+    with pytest.raises(ValidationError, match=r"window_s=5 s is 5000 samples at 1000 Hz; expected at most 2001"):
+        SavitzkyGolayFilter(window_s=5.0).window_samples(1000.0)
+
+
+def test_a_clone_with_another_window_parameter_is_taken_like_a_fresh_one() -> None:
+    import copy
+
+    params = copy.deepcopy(SavitzkyGolayFilter().get_params())
+    assert SavitzkyGolayFilter(**{**params, "window": 9}).window_samples(30.0) == 9
+    assert SavitzkyGolayFilter(**{**params, "target_cutoff_hz": 6.0}).window_samples(60.0) == 17
+    with pytest.raises(ValidationError, match="give one of"):
+        SavitzkyGolayFilter(**{**SavitzkyGolayFilter(window_s=0.3).get_params(), "window": 9})
 
 
 @pytest.mark.parametrize(

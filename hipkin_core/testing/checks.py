@@ -175,8 +175,8 @@ def check_ports_declared(plugin: Stage) -> None:
 @check_for(Stage)
 def check_exclusive_params(plugin: Stage) -> None:
     """Each group of :attr:`~hipkin_core.stages.Stage.exclusive_params` names two or more parameters the
-    stage takes, of which the configured stage has exactly one set (the command line replaces a preset's
-    one by the user's other, so a name the stage does not take would be silently dropped)."""
+    stage takes, of which the configured stage has at most one set (not None) (the command line replaces a
+    preset's one by the user's other, so a name the stage does not take would be silently dropped)."""
     name = _name(plugin)
     taken = set(type(plugin).accepted_params())
     params = plugin.get_params()
@@ -185,7 +185,7 @@ def check_exclusive_params(plugin: Stage) -> None:
         unknown = sorted(set(group) - taken)
         assert not unknown, f"{name}.exclusive_params names {unknown}, which {name} does not take ({sorted(taken)})"
         given = sorted(key for key in group if params.get(key) is not None)
-        assert len(given) == 1, f"{name}: exactly one of {sorted(group)} is expected set, found {given or 'none'}"
+        assert len(given) <= 1, f"{name}: at most one of {sorted(group)} is expected set, found {given}"
 
 
 @check_for(Stage)

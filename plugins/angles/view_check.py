@@ -7,7 +7,7 @@ width over the 2D trunk length (mid-shoulder to mid-hip), on frames where all fo
 confident: it grows as about 0.9 × sin(angle from side-on). ``benchmarks/view_angle.py`` measures it
 and the angle error per camera azimuth on the simulator (benchmarks/RESULTS.md): side-on 0.11 (the
 near and far shoulders a little apart in perspective), 0.46 at 30° from side-on, where the view alone
-puts the hip and knee angles off by about 3° RMS (6° at 45°, 22° from the front).
+puts the hip and knee angles off by about 3° RMS (6° at 45°, 24° from the front).
 """
 
 from __future__ import annotations

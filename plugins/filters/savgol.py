@@ -1,4 +1,4 @@
-"""Savitzky-Golay smoothing with the window given in seconds.
+"""Savitzky-Golay smoothing with the window given in seconds, in samples, or by the cutoff it keeps.
 
 Conventions
 -----------
@@ -58,6 +58,10 @@ def _odd_up(n: int) -> int:
     return n if n % 2 else n + 1
 
 
+#: The longest window computed: past a few thousand samples scipy's coefficients lose their DC gain.
+MAX_WINDOW = 2001
+
+
 def _min_window(polyorder: int) -> int:
     """Smallest odd window longer than ``polyorder``."""
     return _odd_up(polyorder + 1)
@@ -78,6 +82,8 @@ def savgol_cutoff_hz(window: int, polyorder: int, rate_hz: float) -> float:
     if below.size == 0:
         return rate_hz / 2.0
     i = int(below[0])
+    if i == 0:  # no gain even at 0 Hz: coefficients past what savgol_coeffs computes soundly
+        raise ValidationError(f"savgol_cutoff_hz: a window of {window} samples has no DC gain (numerically broken)")
     taps = np.arange(coeffs.size)
 
     def excess(f: float) -> float:
@@ -87,11 +93,22 @@ def savgol_cutoff_hz(window: int, polyorder: int, rate_hz: float) -> float:
 
 
 def window_for_cutoff(cutoff_hz: float, polyorder: int, rate_hz: float) -> int:
-    """The longest odd window (above ``polyorder``) whose -3 dB cutoff at ``rate_hz`` is at least
-    ``cutoff_hz``; the shortest such window when none keeps it (e.g. a cutoff above the Nyquist)."""
-    window = _min_window(polyorder)
-    longest = max(window, int(rate_hz * 10))  # a 10 s window: far below any gait cutoff
-    while window + 2 <= longest and savgol_cutoff_hz(window + 2, polyorder, rate_hz) >= cutoff_hz:
+    """The longest odd window whose -3 dB cutoff at ``rate_hz`` is at least ``cutoff_hz``, from the shortest
+    window that smooths (``polyorder + 2`` or more samples; ``polyorder + 1`` passes data through) up to
+    :data:`MAX_WINDOW`. When even the shortest cannot keep ``cutoff_hz`` (a high cutoff, or a low frame
+    rate: 6 Hz needs 22 Hz or more at order 4), that one, with a warning saying what it keeps instead."""
+    window = _odd_up(polyorder + 2)
+    cutoff = savgol_cutoff_hz(window, polyorder, rate_hz)
+    if cutoff < cutoff_hz:
+        warnings.warn(
+            f"SavitzkyGolayFilter: no window keeps target_cutoff_hz={cutoff_hz:g} Hz at {rate_hz:.4g} Hz with "
+            f"polyorder {polyorder}; the shortest that smooths, {window} samples, keeps {cutoff:.2f} Hz (lower "
+            "the target or the polyorder, or filter before subsampling)",
+            UserWarning,
+            stacklevel=6,
+        )
+        return window
+    while window + 2 <= MAX_WINDOW and savgol_cutoff_hz(window + 2, polyorder, rate_hz) >= cutoff_hz:
         window += 2
     return window
 
@@ -126,7 +143,7 @@ class SavitzkyGolayFilter(Filter):
         target_cutoff_hz: float | None = None,
     ) -> None:
         owner = type(self).__name__
-        if (window is not None or target_cutoff_hz is not None) and window_s is DEFAULT_WINDOW_S:
+        if (window is not None or target_cutoff_hz is not None) and isinstance(window_s, _DefaultWindowS):
             window_s = None
         given = {
             k: v
@@ -140,11 +157,16 @@ class SavitzkyGolayFilter(Filter):
                 f"cutoff to keep); found {found}"
             )
         self.polyorder = check_int(owner, "polyorder", polyorder, minimum=0)
-        self.window_s = None if window_s is None else check_number(owner, "window_s", window_s)
+        if window_s is None or isinstance(window_s, _DefaultWindowS):  # the default stays recognisable in get_params
+            self.window_s = window_s
+        else:
+            self.window_s = check_number(owner, "window_s", window_s)
         self.window = None if window is None else check_int(owner, "window", window, minimum=1)
         if self.window is not None:
             if self.window <= self.polyorder:
                 raise ValidationError(f"{owner}: window={self.window} samples must exceed polyorder={self.polyorder}")
+            if self.window > MAX_WINDOW:
+                raise ValidationError(f"{owner}: window={self.window} samples; expected at most {MAX_WINDOW}")
             if self.window % 2 == 0:
                 warnings.warn(
                     f"{owner}: window={self.window} is even; using {self.window + 1} samples instead "
@@ -188,6 +210,11 @@ class SavitzkyGolayFilter(Filter):
         else:
             assert self.window_s is not None
             n = int(math.floor(self.window_s * rate + 0.5))
+            if n > MAX_WINDOW:
+                raise ValidationError(
+                    f"{type(self).__name__}: window_s={self.window_s:g} s is {n} samples at {rate:g} Hz; expected at "
+                    f"most {MAX_WINDOW} (use target_cutoff_hz, or a shorter window)"
+                )
         return max(_odd_up(n), _min_window(self.polyorder))
 
     def cutoff_hz(self, rate_hz: float) -> float:
@@ -212,15 +239,18 @@ class SavitzkyGolayFilter(Filter):
         return run_filter
 
     def _warn_if_flattening(self, window: int, rate_hz: float) -> None:
-        if self.min_cutoff_hz <= 0:
+        if self.min_cutoff_hz <= 0 or window <= self.polyorder + 1:  # that window passes the data through
             return
         cutoff = savgol_cutoff_hz(window, self.polyorder, float(rate_hz))
+        if self.target_cutoff_hz is not None and cutoff < self.target_cutoff_hz:
+            return  # the window search said it cannot keep the target
         if cutoff < self.min_cutoff_hz:
+            given = "raise target_cutoff_hz" if self.target_cutoff_hz is not None else "use a shorter window"
             warnings.warn(
                 f"{type(self).__name__}: a window of {window} samples ({window / rate_hz:.3g} s at "
                 f"{rate_hz:.4g} Hz) with polyorder {self.polyorder} has a -3 dB cutoff of {cutoff:.2f} Hz, "
                 f"below min_cutoff_hz={self.min_cutoff_hz:g} Hz: it will flatten gait peaks such as the knee "
-                "swing peak; use a shorter window_s, or set min_cutoff_hz=0 to silence this warning",
+                f"swing peak; {given}, or set min_cutoff_hz=0 to silence this warning",
                 UserWarning,
                 stacklevel=5,
             )
