@@ -331,6 +331,7 @@ def label_into(
         }
         if "cache" in provenance:
             provenance["cache"] = {**provenance["cache"], "folder": ".cache (in the --out folder)"}
+        provenance["filter_at_rate"] = _filter_at_rate(chain, labels)
         if notes["meaningless"]:
             provenance["meaningless_because"] = notes["meaningless"]
         if imu is not None:
@@ -1022,6 +1023,19 @@ def write_outputs(
         provenance["plot"] = f"skipped: {error}"
     provenance["files"] = [*written, "provenance.json"]
     (folder / "provenance.json").write_text(json.dumps(provenance, indent=2, default=repr), encoding="utf-8")
+
+
+def _filter_at_rate(chain: Any, labels: Any) -> dict[str, Any] | None:
+    """The chain filter's settings at the labels' rate (:meth:`~hipkin_core.stages.Filter.settings_at`), or
+    None without a filter or a rate."""
+    entry = chain.stages.get("filter")
+    times = np.asarray(labels.angles.times, dtype=float)
+    if entry is None or times.size < 2 or not np.median(np.diff(times)) > 0:
+        return None
+    rate = float(1.0 / np.median(np.diff(times)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # said when the filter ran
+        return {"rate_hz": round(rate, 4), **entry.stage.settings_at(rate)}
 
 
 def _write_csv(path: Path, labels: Any, extra: dict[str, np.ndarray]) -> None:

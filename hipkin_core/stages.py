@@ -454,6 +454,11 @@ class Filter(Stage):
     def filter_array(self, values: np.ndarray, times: np.ndarray) -> np.ndarray:
         """Filter ``values`` (T, D) column by column, sampled at ``times`` (T,); return a new (T, D) array."""
 
+    def settings_at(self, rate_hz: float) -> dict[str, Any]:
+        """What the filter does at ``rate_hz`` where its parameters alone do not say it (e.g. a window in
+        samples chosen for a cutoff), for provenance; empty by default."""
+        return {}
+
     def apply(self, series: Series) -> Series:
         if isinstance(series, JointAngles):
             return series.replace(values=self._run(series.values, series.times))

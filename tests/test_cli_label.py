@@ -400,3 +400,17 @@ def test_the_plot_draws_untrusted_samples_apart_joined_to_the_trusted_line():
     np.testing.assert_array_equal(np.isnan(trusted), scores < 0.2)
     np.testing.assert_array_equal(np.flatnonzero(np.isfinite(untrusted)), [1, 2, 3, 4, 6, 7])
     assert np.isfinite(split_by_confidence(values, np.ones(8), 0.2)[1]).sum() == 0
+
+
+def test_the_provenance_records_the_filter_window_the_video_rate_gave(walk, tmp_path, capsys):
+    video, _ = walk
+    out = tmp_path / "labels"
+    code, text = run([video, "--out", out, *TOYS, "--no-overlay"], capsys)
+    assert code == 0, text
+    at_rate = json.loads((out / "provenance.json").read_text())["filter_at_rate"]
+    assert at_rate["rate_hz"] == pytest.approx(30.0, abs=0.01) and at_rate["window_samples"] == 9
+    assert at_rate["cutoff_hz"] == pytest.approx(6.1, abs=0.01)  # the default preset keeps 6 Hz
+    out = tmp_path / "unfiltered"
+    code, text = run([video, "--out", out, *TOYS, "--no-overlay", "--filter", "none"], capsys)
+    assert code == 0, text
+    assert json.loads((out / "provenance.json").read_text())["filter_at_rate"] is None

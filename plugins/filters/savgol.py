@@ -217,6 +217,14 @@ class SavitzkyGolayFilter(Filter):
                 )
         return max(_odd_up(n), _min_window(self.polyorder))
 
+    def settings_at(self, rate_hz: float) -> dict[str, Any]:
+        """The window in samples and its -3 dB cutoff at ``rate_hz`` (recorded in the labels' provenance)."""
+        window = self.window_samples(rate_hz)
+        return {
+            "window_samples": window,
+            "cutoff_hz": round(savgol_cutoff_hz(window, self.polyorder, float(rate_hz)), 3),
+        }
+
     def cutoff_hz(self, rate_hz: float) -> float:
         """-3 dB cutoff (Hz) of this filter's full window at ``rate_hz``."""
         return savgol_cutoff_hz(self.window_samples(rate_hz), self.polyorder, float(rate_hz))
