@@ -181,9 +181,13 @@ def check_exclusive_params(plugin: Stage) -> None:
     taken = set(type(plugin).accepted_params())
     params = plugin.get_params()
     for group in type(plugin).exclusive_params:
-        assert len(group) >= 2, f"{name}.exclusive_params: a group of {sorted(group)} says nothing is exclusive"
+        assert len(group) >= 2, (
+            f"{name}.exclusive_params: a group of {sorted(group)}; expected two or more parameter names"
+        )
         unknown = sorted(set(group) - taken)
-        assert not unknown, f"{name}.exclusive_params names {unknown}, which {name} does not take ({sorted(taken)})"
+        assert not unknown, (
+            f"{name}.exclusive_params names {unknown}, which {name} does not take; expected names among {sorted(taken)}"
+        )
         given = sorted(key for key in group if params.get(key) is not None)
         assert len(given) <= 1, f"{name}: at most one of {sorted(group)} is expected set, found {given}"
 
