@@ -245,6 +245,41 @@ def test_refinement_stops_when_the_networks_region_leaves_the_subjects_box(lite,
     assert network.inputs == passes  # hips at 250 px of 256 put the centre ≈ 200 px right of the box
 
 
+class _DistractedNetwork(_ScriptedNetwork):
+    """Sees another person (all landmarks at the input's right edge) unless the input is masked."""
+
+    def run(self, crop: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+        raw, flag, heatmaps = super().run(crop)
+        if crop[0, 0].max() > 0:  # not masked: the corner shows the (white) scene
+            raw[: roi.NUM_BODY_LANDMARKS, 0] = 250.0
+        return raw, flag, heatmaps
+
+
+@pytest.mark.parametrize(("grow", "inputs", "inside"), [(None, 2, False), (1.1, 4, True)])
+def test_a_pose_off_the_box_is_estimated_again_masked_and_the_better_kept(lite, grow, inputs, inside):
+    stage = copy.deepcopy(lite)
+    stage.mask_when_off_box = grow
+    network = _DistractedNetwork((128.0, 128.0))
+    stage._network = network
+    box = np.array([200.0, 100.0, 300.0, 400.0])
+    landmarks, _ = stage.landmarks(np.full((500, 600, 3), 255, np.uint8), box)
+    assert network.inputs == inputs  # two passes (refine 1), then two masked ones
+    share = roi.share_inside(landmarks[: roi.NUM_BODY_LANDMARKS, :2], box, 1.1)
+    assert (share >= roi.MIN_SHARE_INSIDE) is inside
+
+
+def test_share_inside_counts_finite_points_in_the_grown_box():
+    box = np.array([0.0, 0.0, 10.0, 20.0])
+    xy = np.array([[5.0, 10.0], [10.4, 10.0], [11.0, 10.0], [np.nan, 1.0]])
+    assert roi.share_inside(xy, box, 1.0) == pytest.approx(1 / 3)
+    assert roi.share_inside(xy, box, 1.1) == pytest.approx(2 / 3)
+    assert roi.share_inside(np.full((3, 2), np.nan), box, 1.1) == 0.0
+    on_border = np.array([0.0, 0.0, 10.0, 20.0])  # touches the frame's left and top edges
+    beyond = np.array([[-30.0, -5.0], [5.0, 10.0], [5.0, 40.0]])
+    assert roi.share_inside(beyond, on_border, 1.0, (100, 100)) == pytest.approx(2 / 3)  # left/top open
+    assert roi.share_inside(beyond, on_border, 1.0) == pytest.approx(1 / 3)
+
+
 @pytest.mark.parametrize(
     ("params", "match"),
     [
@@ -253,6 +288,7 @@ def test_refinement_stops_when_the_networks_region_leaves_the_subjects_box(lite,
         ({"score": "likelihood"}, r"score: expected one of blend, visibility, presence"),
         ({"min_presence": True}, r"min_presence: expected a number"),
         ({"mask_outside_box": 0.9}, r"mask_outside_box: expected a number within \[1.0, 4.0\]"),
+        ({"mask_when_off_box": "yes"}, r"mask_when_off_box: expected a number within \[1.0, 4.0\]"),
     ],
 )
 def test_bad_parameters_are_refused_by_name(lite, params, match):

@@ -22,7 +22,7 @@ overlay: before it she comes out from behind a tree, after it the frame cuts her
   a 1.28 s stride) and swing to 63.5–69.8 deg, but for one left peak of 81.0 deg at 6.07 s; the largest
   frame-to-frame steps are 17.5/18.4 deg (swing knee extension at 30 fps). Over the whole clip the
   edges add the failures: the walker behind the tree (right knee 13 → 62 → 15 deg in 0.17 s,
-  1.3–1.47 s) and leaving the picture (both knees "peak" at 81–83 deg at 6.6 s; steps up to 27 deg).
+  1.3–1.47 s) and leaving the picture (the right knee "peaks" at 83 deg at 6.6 s; a 27 deg step).
 * **yolo-pose** (the fallback): YOLO11n-pose draws the hidden far leg onto the near one at each
   crossing — false stance peaks, a far swing knee too straight (39.4–46.3 deg), the knees peaking every
   0.87 s; the steps stay under 15 deg (14.5/13.0).
@@ -61,9 +61,9 @@ IN_VIEW = (1.6, 6.45)  # seconds: the walker wholly in view (module docstring)
 #: Criteria each chain is measured to fail (the module docstring has the numbers): (criterion, span) → reason.
 KNOWN_FAILURES = {
     "blazepose-heavy": {
-        ("peaks", "clip"): "emerging walker (right 29.7 deg), leaving the picture (81.3/83.4 deg), 81.0 at 6.07 s",
-        ("alternation", "clip"): "left phases 0.15 (walker behind the tree) and 0.0 (leaving the picture)",
-        ("jump", "clip"): "steps of 27.3/27.4 deg as the walker leaves the picture",
+        ("peaks", "clip"): "emerging walker (right 33.0 deg), leaving the picture (right 83.4 deg), 81.0 at 6.07 s",
+        ("alternation", "clip"): "left phase 0.21 (the walker behind the tree)",
+        ("jump", "clip"): "a right knee step of 27.4 deg as the walker leaves the picture",
         ("peaks", "in view"): "one left knee peak of 81.0 deg at 6.07 s (the others 63.5-69.8)",
         ("jump", "in view"): "steps of 17.5/18.4 deg (swing knee extension at 30 fps)",
     },

@@ -27,6 +27,11 @@ import numpy as np
 INPUT_SIZE = 256
 NUM_OUTPUT_LANDMARKS = 39  # 33 body landmarks, 2 alignment points, 4 more auxiliary ones
 HIP_CENTRE, BODY_CIRCLE = 33, 34
+NUM_BODY_LANDMARKS = 33
+#: Under this share of body landmarks inside the (grown) box, the pose may be another person's.
+MIN_SHARE_INSIDE = 0.9
+#: A box side this close to the frame's edge (pixels) is on the border.
+BORDER_PX = 1.0
 ROI_GROWTH = 1.25
 HEATMAP_KERNEL = 7
 MIN_CONFIDENCE_TO_REFINE = 0.5
@@ -127,6 +132,24 @@ def agrees_with_box(region: Region, first: Region, box: np.ndarray) -> bool:
     return inside and 0.5 * first.side <= region.side <= 2.0 * first.side
 
 
+def share_inside(xy: np.ndarray, box: np.ndarray, grow: float, frame_size: tuple[int, int] | None = None) -> float:
+    """The share of the finite points ``xy`` (L, 2) inside ``box`` grown ``grow`` times about its centre
+    (0 when none is finite). With ``frame_size`` (width, height), a side of the box on the frame's border
+    is open: a person cut by the frame has joints beyond it."""
+    x1, y1, x2, y2 = (float(v) for v in box)
+    cx, cy, hw, hh = (x1 + x2) / 2, (y1 + y2) / 2, grow * (x2 - x1) / 2, grow * (y2 - y1) / 2
+    low, high = np.array([cx - hw, cy - hh]), np.array([cx + hw, cy + hh])
+    if frame_size is not None:
+        width, height = frame_size
+        low[[x1 <= BORDER_PX, y1 <= BORDER_PX]] = -np.inf
+        high[[x2 >= width - BORDER_PX, y2 >= height - BORDER_PX]] = np.inf
+    seen = np.isfinite(xy).all(axis=1)
+    if not seen.any():
+        return 0.0
+    inside = ((xy[seen] >= low) & (xy[seen] <= high)).all(axis=1)
+    return float(inside.mean())
+
+
 def mask_outside(crop: np.ndarray, region: Region, box: np.ndarray, grow: float) -> np.ndarray:
     """``crop`` (the network input of ``region``) black outside ``box`` grown ``grow`` times about its centre."""
     import cv2
@@ -151,6 +174,9 @@ __all__ = [
     "BODY_CIRCLE",
     "agrees_with_box",
     "mask_outside",
+    "share_inside",
+    "MIN_SHARE_INSIDE",
+    "NUM_BODY_LANDMARKS",
     "HIP_CENTRE",
     "INPUT_SIZE",
     "NUM_OUTPUT_LANDMARKS",

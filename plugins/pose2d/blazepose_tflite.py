@@ -96,8 +96,13 @@ class BlazePoseLandmarks(Pose2D):
     after the first (0: the box's region only); a pass whose region leaves the box (its centre outside, or
     its side under half or over twice the first) is not taken. ``score``: ``blend``, ``visibility`` or
     ``presence``. ``min_presence``: the pose flag under which a box gives no keypoints.
-    ``mask_outside_box``: None, or a factor: the network sees black outside the box grown by it (so a
-    person beside the subject is not seen). ``threads``: the interpreter's threads (0: its default)."""
+    ``mask_outside_box``: None, or a factor: the network always sees black outside the box grown by it (so
+    a person beside the subject is not seen). ``mask_when_off_box``: None, or a factor (default 1.1):
+    where fewer than 90 % of the body landmarks fall inside the box grown by it (its sides on the frame's
+    border open: a person cut by the frame has joints beyond it), another person may have taken the
+    network over: the box is estimated again with the input black outside that grown box, and the answer
+    with more landmarks inside is kept (measured on Pose2Sim's demo: benchmarks/RESULTS.md). ``threads``:
+    the interpreter's threads (0: its default)."""
 
     output_layout = COCO17
     variant: ClassVar[str] = ""
@@ -111,6 +116,7 @@ class BlazePoseLandmarks(Pose2D):
         score: str = "blend",
         min_presence: float = 0.5,
         mask_outside_box: float | None = None,
+        mask_when_off_box: float | None = 1.1,
         threads: int = 1,
     ) -> None:
         name = type(self).__name__
@@ -123,6 +129,9 @@ class BlazePoseLandmarks(Pose2D):
         self.min_presence = _number(name, "min_presence", min_presence, 0.0, 1.0)
         self.mask_outside_box = (
             None if mask_outside_box is None else _number(name, "mask_outside_box", mask_outside_box, 1.0, 4.0)
+        )
+        self.mask_when_off_box = (
+            None if mask_when_off_box is None else _number(name, "mask_when_off_box", mask_when_off_box, 1.0, 4.0)
         )
         self.threads = _count(name, "threads", threads, 0, 256)
         self._path = self._weights_file()
@@ -172,6 +181,23 @@ class BlazePoseLandmarks(Pose2D):
         height, width = image.shape[:2]
         if not _seen(box, width, height):
             return None
+        result = self._passes(image, box, self.mask_outside_box)
+        grow = self.mask_when_off_box
+        if result is None or grow is None or self.mask_outside_box is not None:
+            return result
+        frame = (width, height)
+        inside = roi.share_inside(result[0][: roi.NUM_BODY_LANDMARKS, :2], box, grow, frame)
+        if inside >= roi.MIN_SHARE_INSIDE:
+            return result
+        masked = self._passes(image, box, grow)  # another person may have taken the network over
+        if masked is not None:
+            if roi.share_inside(masked[0][: roi.NUM_BODY_LANDMARKS, :2], box, grow, frame) > inside:
+                return masked
+        return result
+
+    def _passes(self, image: np.ndarray, box: np.ndarray, mask: float | None) -> tuple[np.ndarray, float] | None:
+        """The box's region, then up to ``refine`` passes on the network's own; ``mask``: None, or the input
+        black outside the box grown by it."""
         first = roi.region_of_box(box, self.box_scale)
         region: roi.Region | None = first
         result = None
@@ -179,8 +205,8 @@ class BlazePoseLandmarks(Pose2D):
             if region is None:
                 break
             crop = roi.warp(image, region)
-            if self.mask_outside_box is not None:
-                crop = roi.mask_outside(crop, region, box, self.mask_outside_box)
+            if mask is not None:
+                crop = roi.mask_outside(crop, region, box, mask)
             raw, flag, heatmaps = self._net().run(crop)
             xy = roi.to_frame(roi.refine_from_heatmaps(raw[:, :2], heatmaps), region)
             result = (np.column_stack([xy, roi.sigmoid(raw[:, 3]), roi.sigmoid(raw[:, 4])]), flag)
