@@ -21,8 +21,8 @@ overlay: before it she comes out from behind a tree, after it the frame cuts her
 * **blazepose-heavy** (the default): in view, the knees alternate (left peaks at phases 0.48–0.64 of
   a 1.28 s stride) and swing to 63.5–69.8 deg, but for one left peak of 81.0 deg at 6.07 s; the largest
   frame-to-frame steps are 17.5/18.4 deg (swing knee extension at 30 fps). Over the whole clip the
-  edges add the failures: the walker behind the tree (right knee 13 → 62 → 15 deg in 0.17 s,
-  1.3–1.47 s) and leaving the picture (the right knee "peaks" at 83 deg at 6.6 s; a 27 deg step).
+  edges add the failures: the walker behind the tree (right knee 33 → 8 → 47 → 14 deg in 0.23 s,
+  1.27–1.5 s) and leaving the picture (the right knee "peaks" at 83 deg at 6.6 s; a 27 deg step).
 * **yolo-pose** (the fallback): YOLO11n-pose draws the hidden far leg onto the near one at each
   crossing — false stance peaks, a far swing knee too straight (39.4–46.3 deg), the knees peaking every
   0.87 s; the steps stay under 15 deg (14.5/13.0).
