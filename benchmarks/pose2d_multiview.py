@@ -152,13 +152,14 @@ def model_key(model: str) -> str:
 
 
 def set_params(options: Sequence[str]) -> None:
-    """``MODEL:KEY=VALUE`` (VALUE a TOML value, e.g. 1.2, true, "x") added to that model's parameters."""
+    """``MODEL:KEY=VALUE`` (VALUE a TOML value, e.g. 1.2, true, "x", or ``none`` for None) added to that
+    model's parameters."""
     for option in options:
         model, _, assignment = option.partition(":")
         key, _, value = assignment.partition("=")
         if model not in MODELS or not key or not value:
             raise SystemExit(f"--param {option!r}: expected MODEL:KEY=VALUE with MODEL one of {list(MODELS)}")
-        MODELS[model][1][key] = tomllib.loads(f"v = {value}")["v"]
+        MODELS[model][1][key] = None if value.lower() == "none" else tomllib.loads(f"v = {value}")["v"]
 
 
 def code_version() -> str:
@@ -462,7 +463,9 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--wheel", type=Path, default=None)
     parser.add_argument("--trials", nargs="+", default=["Demo_SinglePerson", "Demo_Batch/Trial_2"])
     parser.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "hipkin" / "benchmarks" / "pose2sim")
-    parser.add_argument("--param", action="append", default=[], help="MODEL:KEY=VALUE, e.g. blazepose-heavy:refine=0")
+    parser.add_argument(
+        "--param", action="append", default=[], help="MODEL:KEY=VALUE, e.g. blazepose-heavy:refine=0 (none: None)"
+    )
     parser.add_argument("--refresh", action="store_true", help="recompute the 2D keypoints (after a model change)")
     args = parser.parse_args(argv)
     set_params(args.param)
