@@ -235,6 +235,14 @@ def _resolved(layout: KeypointLayout | str) -> KeypointLayout:
     return get_layout(layout)
 
 
+def missing_keypoints(count: int, joints: int) -> np.ndarray:
+    """(count, joints, 3) keypoints that were not found: NaN x, y and score 0 (what a :class:`Pose2D`
+    returns for a box it cannot estimate)."""
+    out = np.full((count, joints, 3), np.nan)
+    out[..., 2] = 0.0
+    return out
+
+
 class Pose2D(Stage):
     """Estimates 2D keypoints of the people in given boxes of an image.
 
@@ -296,8 +304,7 @@ class Pose2D(Stage):
 
         Frames where the track has no box come back missing (NaN, score 0)."""
         layout = self.layout
-        out = np.full((len(track), layout.num_joints, 3), np.nan)
-        out[..., 2] = 0.0
+        out = missing_keypoints(len(track), layout.num_joints)
         pending: list[tuple[int, np.ndarray]] = []
 
         def flush() -> None:
@@ -873,6 +880,7 @@ STAGE_CLASSES: dict[StageKind, type[Stage]] = {
 }
 
 __all__ = [
+    "missing_keypoints",
     "Adapter",
     "AngleExtractor",
     "Detector",

@@ -34,7 +34,7 @@ import numpy as np
 
 from hipkin_core.errors import PluginLoadError, ValidationError
 from hipkin_core.layouts import COCO17
-from hipkin_core.stages import Pose2D
+from hipkin_core.stages import Pose2D, missing_keypoints
 from hipkin_core.weights import Weights, resolve, sha256_file
 from hipkin_plugins.pose2d import blazepose_roi as roi
 from hipkin_plugins.pose2d.vitpose_stage import _seen
@@ -101,7 +101,8 @@ class BlazePoseLandmarks(Pose2D):
     where fewer than 90 % of the body landmarks fall inside the box grown by it (its sides on the frame's
     border open: a person cut by the frame has joints beyond it), another person may have taken the
     network over: the box is estimated again with the input black outside that grown box, and the answer
-    with more landmarks inside is kept (measured on Pose2Sim's demo: benchmarks/RESULTS.md). ``threads``:
+    with more landmarks inside is kept (measured on Pose2Sim's demo: benchmarks/RESULTS.md; not needed,
+    so not done, when ``mask_outside_box`` masks every input). ``threads``:
     the interpreter's threads (0: its default)."""
 
     output_layout = COCO17
@@ -225,8 +226,7 @@ class BlazePoseLandmarks(Pose2D):
         checked, requested = self.checked_inputs(images, boxes, method)
         out = []
         for image, found in zip(checked, requested):
-            keypoints = np.full((len(found), COCO17.num_joints, 3), np.nan)
-            keypoints[..., 2] = 0.0
+            keypoints = missing_keypoints(len(found), COCO17.num_joints)
             for n, box in enumerate(found):
                 result = self.landmarks(image, box)
                 if result is None or not result[1] >= self.min_presence:

@@ -24,7 +24,7 @@ import numpy as np
 
 from hipkin_core.errors import ValidationError
 from hipkin_core.layouts import BUILTIN_LAYOUTS, KeypointLayout
-from hipkin_core.stages import Pose2D
+from hipkin_core.stages import Pose2D, missing_keypoints
 from hipkin_core.weights import sha256_file
 from hipkin_plugins.pose2d import onnx_pose_crop as crops
 from hipkin_plugins.pose2d import onnx_pose_decode as decoding
@@ -146,11 +146,7 @@ class OnnxPose(Pose2D):
     def _estimate(self, images: list[np.ndarray], boxes: list[np.ndarray], method: str) -> list[np.ndarray]:
         checked, requested = self.checked_inputs(images, boxes, method)
         joints = self._layout.num_joints
-        out = []
-        for found in requested:
-            missing = np.full((len(found), joints, 3), np.nan)
-            missing[..., 2] = 0.0
-            out.append(missing)
+        out = [missing_keypoints(len(found), joints) for found in requested]
         spec = self._spec
         transform = spec.crop.transform
         jobs = [

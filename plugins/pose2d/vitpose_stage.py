@@ -28,7 +28,7 @@ import numpy as np
 
 from hipkin_core.errors import ValidationError
 from hipkin_core.layouts import COCO17
-from hipkin_core.stages import Pose2D
+from hipkin_core.stages import Pose2D, missing_keypoints
 from hipkin_core.weights import MissingWeightsError, Weights, resolve
 from hipkin_plugins.pose2d import vitpose_decode, vitpose_preprocess
 from hipkin_plugins.pose2d.vitpose_arch import SIZES, VitPoseArchitecture
@@ -145,11 +145,7 @@ class VitPoseStage(Pose2D):
 
     def _estimate(self, images: list[np.ndarray], boxes: list[np.ndarray], method: str) -> list[np.ndarray]:
         checked, requested = self.checked_inputs(images, boxes, method)
-        out = []
-        for found in requested:
-            missing = np.full((len(found), COCO17.num_joints, 3), np.nan)
-            missing[..., 2] = 0.0
-            out.append(missing)
+        out = [missing_keypoints(len(found), COCO17.num_joints) for found in requested]
         arch = self.architecture
         jobs = [
             (i, n, vitpose_preprocess.center_scale(box, self.padding, arch.input_size_wh))
