@@ -1030,9 +1030,10 @@ def _filter_at_rate(chain: Any, labels: Any) -> dict[str, Any] | None:
     None without a filter or a rate."""
     entry = chain.stages.get("filter")
     times = np.asarray(labels.angles.times, dtype=float)
-    if entry is None or times.size < 2 or not np.median(np.diff(times)) > 0:
+    step = float(np.median(np.diff(times))) if times.size >= 2 else 0.0
+    if entry is None or not step > 0:
         return None
-    rate = float(1.0 / np.median(np.diff(times)))
+    rate = 1.0 / step
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # said when the filter ran
         return {"rate_hz": round(rate, 4), **entry.stage.settings_at(rate)}

@@ -108,6 +108,13 @@ def window_for_cutoff(cutoff_hz: float, polyorder: int, rate_hz: float) -> int:
             stacklevel=6,
         )
         return window
+    return _longest_keeping(cutoff_hz, polyorder, rate_hz, window)
+
+
+@lru_cache(maxsize=64)
+def _longest_keeping(cutoff_hz: float, polyorder: int, rate_hz: float, window: int) -> int:
+    """The search of :func:`window_for_cutoff` from ``window`` (which keeps the cutoff), once per setting:
+    a low cutoff at a high rate walks up to a thousand windows."""
     while window + 2 <= MAX_WINDOW and savgol_cutoff_hz(window + 2, polyorder, rate_hz) >= cutoff_hz:
         window += 2
     return window
